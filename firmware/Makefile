@@ -1,0 +1,3 @@
+# Placeholder until the firmware issue lands.
+all:
+	@echo "firmware: nothing to build yet"

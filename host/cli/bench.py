@@ -1,0 +1,49 @@
+"""``host bench TARGET``: benchmarks, each against a reference measured in the same run.
+
+Targets live in their own modules (``bench_<target>.py``) with ``add_arguments(parser)``
+and ``run(args) -> dict``; this module prints the result (``--json``: one JSON line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+TARGETS = {
+    "control": "controller and plant step time, real-time factor of the paper scenario",
+    "vision": "tracker and acquisition time against the tutorial pipeline, accuracy",
+    "link": "commands per second, round-trip time and command-to-PWM latency in simavr",
+    "sim": "real-time factor and host latency of the vision-in-the-loop sim",
+}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("bench", help="benchmarks (ratios against references, medians)")
+    targets = p.add_subparsers(dest="target", metavar="TARGET")
+    targets.required = True
+    for name, help_text in TARGETS.items():
+        t = targets.add_parser(name, help=help_text)
+        t.add_argument("--json", action="store_true", help="print the result as one JSON line")
+        try:
+            mod = importlib.import_module(f"host.cli.bench_{name}")
+        except ModuleNotFoundError:
+            t.set_defaults(_bench=None)
+            continue
+        mod.add_arguments(t)
+        t.set_defaults(_bench=mod.run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from host.cli import CliError
+
+    if args._bench is None:
+        raise CliError(f"benchmark '{args.target}' is not available in this version")
+    result = args._bench(args)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>24}: {value}")
+    return 0
