@@ -75,6 +75,17 @@ class EndOfStream(Exception):
     """A finite camera source has no more frames."""
 
 
+@dataclass(frozen=True)
+class PoseMeasurement:
+    """What the vision pipeline says about one robot in one frame (floor frame, metres)."""
+
+    capture_time_s: float  # the frame's capture time (not when it was processed)
+    pose: Pose2D | None  # reference point C on the floor; None when the marker is not found
+    confidence: float  # 0 (lost / unsure) .. 1; the loop treats low confidence as lost
+    robot: str = "robot"
+    pixel_uv: tuple[float, float] | None = None  # marker centre in the image, for logs
+
+
 # ---------------------------------------------------------------------------- link
 class FirmwareState(enum.IntEnum):
     """Firmware safety state machine (docs/protocol.md)."""
