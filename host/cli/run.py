@@ -1,0 +1,114 @@
+"""``host run``: one closed-loop run, on the bench or in the simulator.
+
+    host run --sim [--scenario bench] [--controller tde-asmc] [--feedback state|vision]
+    host run --camera 0 --port /dev/ttyUSB0
+
+The CLI composes the parts: the runtime (:mod:`host`) never imports :mod:`sim`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+from host.cli import CliError
+
+log = logging.getLogger(__name__)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("run", help="run the closed loop (bench or --sim)")
+    where = p.add_argument_group("where")
+    where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
+    where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
+    where.add_argument("--port", help="bench link: serial device or pyserial URL (socket://HOST:PORT)")
+    p.add_argument("--scenario", default="bench", help="scenario name or .yaml path (default: bench)")
+    p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
+    p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
+    p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="seconds to run (default: the scenario's)")
+    p.add_argument("--period", type=float, help="control period in seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
+    p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
+    p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
+    p.add_argument("--yes", action="store_true", help="arm without asking (bench)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.sim:
+        if not args.camera or not args.port:
+            raise CliError("the bench needs --camera and --port (or use --sim)")
+        raise CliError("bench runs need the vision and firmware parts, which this version lacks")
+    return _run_sim(args)
+
+
+def _run_sim(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from host.actuation import Actuation
+    from host.clock import VirtualClock
+    from host.control import load_gains, make_controller
+    from host.estimator import StateFeedbackEstimator
+    from host.loop import ControlLoop, LoopConfig
+    from host.model import load_profile
+    from host.runlog import RunLog, default_run_dir
+    from host.scenario import load_scenario
+    from host.trajectory import Trajectory, scaled_to_arena
+    from sim.direct_drive import DirectDrive
+    from sim.world import SimWorld, WorldConfig
+
+    scenario = load_scenario(args.scenario)
+    controller_name = args.controller or scenario.controller
+    feedback = args.feedback or scenario.feedback
+    period = args.period or scenario.control_period_s
+    duration = args.duration or scenario.duration_s
+    if duration <= 0 or period <= 0:
+        raise CliError("--duration and --period must be positive")
+    if feedback == "vision":
+        raise CliError("--feedback vision needs the vision part, which this version lacks: use --feedback state")
+    profile = load_profile(scenario.robot)
+    gains = load_gains(args.gains or scenario.gains)
+    traj_cfg = scenario.trajectory
+    if scenario.arena is not None:
+        traj_cfg = scaled_to_arena(traj_cfg, scenario.arena.width_m, scenario.arena.height_m,
+                                   scenario.arena.margin_m + 0.05)
+    trajectory = Trajectory(traj_cfg)
+    controller = make_controller(controller_name, profile.geometry, gains, period)
+
+    clock = VirtualClock()
+    world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=args.seed)
+    drive = DirectDrive()
+    world = SimWorld(profile, world_cfg, clock, drive)
+    estimator = StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m)
+
+    folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
+    resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
+                "period_s": period, "duration_s": duration, "seed": args.seed, "robot": profile,
+                "gains": gains, "trajectory": traj_cfg, "world": world_cfg,
+                "link": "ideal in-process drive"}
+    run_log = RunLog(folder, resolved)
+    if not trajectory.feasible:
+        msg = ("the paper's reference theta_d = t violates the no-side-slip constraint "
+               f"(A qdot_d = 2 - d = {2 - profile.geometry.com_offset_m:.2f} m/s != 0): heading cannot be tracked")
+        log.warning(msg)
+        run_log.event(0.0, "warning: " + msg)
+    drive.connect()
+    drive.arm()
+    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena), clock, estimator,
+                       controller, Actuation(profile.actuator), drive, trajectory, profile.geometry, run_log,
+                       truth_fn=world.plant.pose_at)
+    summary = loop.run()
+    summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
+               "period_s": period, **summary, "run_dir": str(folder)}
+    run_log.close(summary)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"run folder: {folder}")
+        for key in ("rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
+                    "saturated_fraction", "realtime_factor", "stop_reason"):
+            print(f"  {key}: {summary.get(key)}")
+    return 0

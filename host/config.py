@@ -1,0 +1,116 @@
+"""Loading the project's YAML files with one-line errors.
+
+Profiles, gains and scenarios ship as package data under ``host/data/``; a name
+(``paper``) selects a shipped file and a path selects the user's own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration file is missing or malformed; the message names the file and the fix."""
+
+
+def data_dir(kind: str) -> Path:
+    """Folder of the shipped files of one kind (``robots``, ``gains``, ``scenarios``...)."""
+    return Path(str(resources.files("host") / "data" / kind))
+
+
+def shipped_names(kind: str) -> list[str]:
+    return sorted(p.stem for p in data_dir(kind).glob("*.yaml"))
+
+
+def resolve(kind: str, name_or_path: str | Path) -> Path:
+    """A shipped file by name, or the user's file by path."""
+    text = str(name_or_path)
+    if text.endswith((".yaml", ".yml")) or "/" in text:
+        path = Path(text)
+        if not path.is_file():
+            raise ConfigError(f"{kind} file '{path}' not found")
+        return path
+    path = data_dir(kind) / f"{text}.yaml"
+    if not path.is_file():
+        raise ConfigError(
+            f"unknown {kind[:-1] if kind.endswith('s') else kind} '{text}'"
+            f" (choose one of: {', '.join(shipped_names(kind))}, or give a .yaml path)"
+        )
+    return path
+
+
+def load_yaml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"file '{path}' not found") from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}" if where is not None else ""
+        raise ConfigError(f"'{path}' is not valid YAML{at}: fix the syntax") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"'{path}' must hold a mapping of keys to values")
+    return data
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], where: str) -> T:
+    """Build a (possibly nested) dataclass from a mapping, rejecting unknown or missing keys.
+
+    Numbers are checked and converted (``float`` fields accept ints), lists become tuples,
+    nested dataclasses (also ``X | None``) are built recursively; ``where`` prefixes errors.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a mapping for {cls.__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key '{unknown[0]}' (known: {', '.join(fields)})")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{where}: missing key '{name}'")
+            continue
+        kwargs[name] = _convert(hints[name], data[name], f"{where}.{name}")
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _convert(ftype: Any, value: Any, where: str) -> Any:
+    args = typing.get_args(ftype)
+    if type(None) in args:  # Optional[X]
+        if value is None:
+            return None
+        ftype = next(a for a in args if a is not type(None))
+        args = typing.get_args(ftype)
+    if dataclasses.is_dataclass(ftype):
+        return from_mapping(ftype, value, where)  # type: ignore[arg-type]
+    if ftype in (float, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got '{value}'")
+        if ftype is int and not float(value).is_integer():
+            raise ConfigError(f"{where}: expected an integer, got '{value}'")
+        return ftype(value)
+    if typing.get_origin(ftype) is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got '{value}'")
+        inner = args[0] if args else Any
+        return tuple(_convert(inner, v, f"{where}[{i}]") if inner in (float, int) else v
+                     for i, v in enumerate(value))
+    if ftype is str and not isinstance(value, str):
+        raise ConfigError(f"{where}: expected text, got '{value}'")
+    if ftype is bool and not isinstance(value, bool):
+        raise ConfigError(f"{where}: expected true or false, got '{value}'")
+    return value

@@ -1,0 +1,46 @@
+"""The conventional baseline: a kinematic tracking law with wheel-speed output.
+
+Input-output linearisation of the unicycle at the point C (Siciliano et al.,
+*Robotics*, §11.6.3): ṗ = J(θ) ν with det J = d, so ν = J⁻¹ (ṗ_d + K e) makes
+ė = −K e exactly in the kinematics. The wheel speeds go to the actuation stage,
+which turns them into PWM with the motor's steady-state model — what a user of a
+common differential-drive stack would run. It knows nothing of the dynamics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.control.base import ControlInput, ControlOutput
+from host.model import RobotGeometry, point_jacobian, wheel_speeds
+
+
+@dataclass(frozen=True)
+class KinematicGains:
+    k_position: tuple[float, ...] = (2.0, 2.0)  # K [1/s] on the x, y errors
+    max_speed_m_s: float = 0.5  # |v| limit
+    max_yaw_rate_rad_s: float = 4.0  # |ω| limit
+
+
+class KinematicController:
+    name = "kinematic"
+
+    def __init__(self, geometry: RobotGeometry, gains: KinematicGains) -> None:
+        if abs(geometry.com_offset_m) < 1e-3:
+            raise ValueError("the kinematic law controls a point ahead of the axle (d ≠ 0)")
+        self.geometry = geometry
+        self.gains = gains
+
+    def step(self, x: ControlInput) -> ControlOutput:
+        ref = x.reference
+        e = ref.position_m - x.q[:2]
+        p_dot_cmd = ref.velocity_m_s + np.asarray(self.gains.k_position) * e
+        nu = np.linalg.solve(point_jacobian(float(x.q[2]), self.geometry.com_offset_m), p_dot_cmd)
+        nu = np.array([np.clip(nu[0], -self.gains.max_speed_m_s, self.gains.max_speed_m_s),
+                       np.clip(nu[1], -self.gains.max_yaw_rate_rad_s, self.gains.max_yaw_rate_rad_s)])
+        return ControlOutput(None, wheel_speeds(nu, self.geometry), np.zeros(2), np.zeros(2))
+
+    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+        pass

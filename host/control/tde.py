@@ -1,0 +1,180 @@
+"""Time-delay-estimation sliding-mode control, eqs. (8)–(17) of the paper.
+
+One law, :class:`TdeSlidingLaw`, works on an n-dimensional output y with
+ÿ = Ḡ(q) u + h (h unknown), in acceleration units:
+
+    s     = ė + K_D e + K_P ∫e                              eq. (8)
+    ĥ(t)  = ÿ(t−L) − Ḡ(t−L) u(t−L)                          eq. (11)
+    a     = ÿ_d + K_D ė + K_P e + K̂ sgn(s) + Λ s − ĥ         eqs. (12), (15)
+    u     = Ḡ(q)⁻¹ a
+
+Λ s is our one addition to the law (``reaching_rate_per_s``; Λ = 0 is the paper's):
+with exact TDE the closed loop is ṡ = −K̂ sgn(s) − Λ s − ε, so without it the reaching
+phase runs at the switching gain alone, which the discrete-time ceiling K̂ ≤ δ/(2 T_s)
+keeps small (s(0) ≈ 100 would take 13 s at 7.5 m/s²). It adds −Λ sᵀs to V̇ of eq. (22),
+so the proof of Theorem 1 still holds. Multiplying by M̄ gives the paper's U(t) = U(t−L) − M̄ q̈(t−L) + M̄[…] + M̄ K̂ sgn(s).
+Two ways of applying it to a robot with two inputs (docs/controller.md):
+
+* :class:`TdeOutputController` (``tde-asmc``, ``tde-smc``): y = p = (x, y) of point C,
+  Ḡ = J(θ) M̄_ν⁻¹, τ = (SᵀB)⁻¹ u. Square and invertible (det J = d ≠ 0): the paper's
+  proof carries over to 2-D. Heading is the stable internal dynamics in forward motion.
+* :class:`LiteralController` (``literal``): y = q (3-D) as printed, τ = B⁺ U (least
+  squares), which discards the part of U outside the range of B: an ablation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
+from host.control.base import ControlInput, ControlOutput
+from host.model import (RobotGeometry, input_matrix, point_jacobian, reduced_input_matrix,
+                        reduced_inertia, wrap_angle)
+
+
+@dataclass(frozen=True)
+class TdeGains:
+    """Gains of eqs. (8), (15), (16); triples are the paper's (x, y, θ) diagonals."""
+
+    nominal_inertia: tuple[float, ...]  # M̄ = diag(·) [kg, kg, kg·m²]
+    k_p: tuple[float, ...]  # K_P [1/s²]
+    k_d: tuple[float, ...]  # K_D [1/s]
+    adapt_rate: tuple[float, ...]  # a
+    adapt_offset: tuple[float, ...]  # b
+    band: float  # δ [m/s]
+    switching_gain: tuple[float, ...]  # constant K for tde-smc [m/s²]
+    initial_gain: tuple[float, ...] = (0.0, 0.0, 0.0)  # K̂(0), clipped to the floor
+    gain_min: float = 0.05  # floor of K̂ [m/s²]
+    gain_max: float | None = None  # ceiling of K̂; None = 0.5 δ / T_s (band argument)
+    boundary_layer: float = 0.0  # φ > 0 replaces sgn(s) by sat(s/φ); 0 = the paper's sgn
+    integral_limit: float = 1.0  # |∫e| clamp [m·s]
+    reaching_rate_per_s: float = 0.0  # Λ: proportional reaching term (0 = the paper's law)
+
+    def ceiling(self, period_s: float) -> float:
+        return self.gain_max if self.gain_max is not None else 0.5 * self.band / period_s
+
+
+class ConstantSwitchingGain:
+    """K̂ ≡ K: the SMC+TDE comparison of the paper (its reference [21])."""
+
+    def __init__(self, gain: np.ndarray) -> None:
+        self.gain = np.asarray(gain, float)
+
+    def update(self, sliding_variable: np.ndarray, dt_s: float, hold_growth: bool = False) -> np.ndarray:
+        return self.gain
+
+
+class TdeSlidingLaw:
+    """Eqs. (8), (11), (15) on an n-D output, with conditional integration (anti-windup)."""
+
+    def __init__(self, gains: TdeGains, axes: list[int], period_s: float, adaptive: bool) -> None:
+        pick = lambda v: np.asarray(v, float)[axes]  # noqa: E731
+        self.k_p, self.k_d = pick(gains.k_p), pick(gains.k_d)
+        self.period_s = period_s
+        self.boundary_layer = gains.boundary_layer
+        self.integral_limit = gains.integral_limit
+        self.reaching_rate = gains.reaching_rate_per_s
+        if adaptive:
+            self.gain: AdaptiveSwitchingGain | ConstantSwitchingGain = AdaptiveSwitchingGain(
+                AdaptiveGainConfig(pick(gains.adapt_rate), pick(gains.adapt_offset), gains.band,
+                                   gains.gain_min, gains.ceiling(period_s), pick(gains.initial_gain)))
+        else:
+            self.gain = ConstantSwitchingGain(pick(gains.switching_gain))
+        self.error_integral = np.zeros(len(axes))
+        self.saturated = False
+
+    def switching(self, s: np.ndarray) -> np.ndarray:
+        if self.boundary_layer > 0:
+            return np.clip(s / self.boundary_layer, -1.0, 1.0)
+        return np.where(s >= 0.0, 1.0, -1.0)  # eq. (17): sgn(0) = +1
+
+    def acceleration_command(self, e: np.ndarray, e_dot: np.ndarray, accel_ref: np.ndarray,
+                             tde_estimate: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Returns (a, s, K̂) for this instant; ``tde_estimate`` is ĥ of eq. (11)."""
+        if not self.saturated:
+            self.error_integral = np.clip(self.error_integral + e * self.period_s,
+                                          -self.integral_limit, self.integral_limit)
+        s = e_dot + self.k_d * e + self.k_p * self.error_integral
+        k_hat = self.gain.update(s, self.period_s, hold_growth=self.saturated).copy()
+        a = (accel_ref + self.k_d * e_dot + self.k_p * e + k_hat * self.switching(s)
+             + self.reaching_rate * s - tde_estimate)
+        return a, s, k_hat
+
+
+def saturate_wheels(torque_nm: np.ndarray, limit_nm: float) -> tuple[np.ndarray, bool]:
+    """Scale both wheels together so the larger is at the limit (keeps the curvature)."""
+    peak = float(np.max(np.abs(torque_nm)))
+    if peak <= limit_nm:
+        return torque_nm, False
+    return torque_nm * (limit_nm / peak), True
+
+
+class TdeOutputController:
+    """TDE-(A)SMC on the point C (2-D output form): ``tde-asmc`` or ``tde-smc``."""
+
+    def __init__(self, geometry: RobotGeometry, gains: TdeGains, period_s: float,
+                 adaptive: bool = True) -> None:
+        self.name = "tde-asmc" if adaptive else "tde-smc"
+        self.geometry = geometry
+        self.d_m = geometry.com_offset_m
+        if abs(self.d_m) < 1e-3:
+            raise ValueError("the output form needs the control point ahead of the axle (d ≠ 0)")
+        m_bar = np.asarray(gains.nominal_inertia, float)
+        # M̄_ν = Sᵀ M̄ S for M̄ = diag(m̄, m̄, Ī): diag(m̄, Ī + m̄ d²)
+        self.m_bar_nu = np.diag([m_bar[0], m_bar[2] + m_bar[0] * self.d_m**2])
+        self.b_nu_inv = np.linalg.inv(reduced_input_matrix(geometry))
+        self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
+        self._model_accel_prev = np.zeros(2)  # Ḡ(t−L) u(t−L): the nominal model's ÿ
+        self._theta = 0.0
+
+    def step(self, x: ControlInput) -> ControlOutput:
+        ref = x.reference
+        theta = float(x.q[2])
+        self._theta = theta
+        e = ref.position_m - x.q[:2]
+        e_dot = ref.velocity_m_s - x.q_dot[:2]
+        h_hat = x.q_ddot_prev[:2] - self._model_accel_prev  # eq. (11)
+        a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
+        j = point_jacobian(theta, self.d_m)
+        u = self.m_bar_nu @ np.linalg.solve(j, a)  # u = Ḡ⁻¹ a
+        torque = self.b_nu_inv @ u
+        return ControlOutput(torque, None, s, k_hat)
+
+    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+        u = reduced_input_matrix(self.geometry) @ torque_nm
+        j = point_jacobian(self._theta, self.d_m)
+        self._model_accel_prev = j @ np.linalg.solve(self.m_bar_nu, u)
+        self.law.saturated = saturated
+
+
+class LiteralController:
+    """The paper's 3-D law (15) as printed, τ = B⁺ U: kept as a measured ablation."""
+
+    name = "literal"
+
+    def __init__(self, geometry: RobotGeometry, gains: TdeGains, period_s: float) -> None:
+        self.geometry = geometry
+        self.m_bar = np.diag(np.asarray(gains.nominal_inertia, float))
+        self.law = TdeSlidingLaw(gains, [0, 1, 2], period_s, adaptive=True)
+        self._u_prev = np.zeros(3)  # U(t−L) = B(q(t−L)) τ(t−L)
+
+    def step(self, x: ControlInput) -> ControlOutput:
+        ref = x.reference
+        q_d = np.array([*ref.position_m, ref.heading_rad])
+        e = q_d - x.q
+        e[2] = float(wrap_angle(e[2]))
+        e_dot = np.array([*ref.velocity_m_s, ref.heading_rate_rad_s]) - x.q_dot
+        accel_ref = np.array([*ref.acceleration_m_s2, ref.heading_accel_rad_s2])
+        h_hat = x.q_ddot_prev - np.linalg.solve(self.m_bar, self._u_prev)  # eq. (11)
+        a, s, k_hat = self.law.acceleration_command(e, e_dot, accel_ref, h_hat)
+        big_u = self.m_bar @ a  # eq. (15)
+        b = input_matrix(float(x.q[2]), self.geometry)
+        torque = np.linalg.lstsq(b, big_u, rcond=None)[0]  # B⁺ U
+        self._theta = float(x.q[2])
+        return ControlOutput(torque, None, s, k_hat)
+
+    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+        self._u_prev = input_matrix(self._theta, self.geometry) @ torque_nm
+        self.law.saturated = saturated

@@ -1,0 +1,21 @@
+name: bench
+description: "The bench robot on a 0.4 m radius circle at 0.2 m/s on a 2 m x 1.5 m table, 30 Hz control"
+robot: bench
+gains: bench
+controller: tde-asmc
+feedback: state
+control_period_s: 0.0333333333333
+duration_s: 30.0
+settle_s: 8.0
+trajectory:
+  kind: circle
+  radius_m: 0.4
+  speed_m_s: 0.2
+arena:
+  width_m: 2.0
+  height_m: 1.5
+  margin_m: 0.08
+sim:
+  start_pose: [0.3, -0.1, 1.5708]
+  disturbance: none
+  plant_step_s: 0.002

@@ -1,0 +1,101 @@
+"""The run record: a folder with the resolved configuration, one CSV row per control
+step (flushed as it goes, so nothing is lost on a crash or Ctrl-C) and ``summary.json``."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+STEP_COLUMNS = (
+    "t_s",
+    "x_m", "y_m", "theta_rad",  # measured (state feedback: true; vision: the tracker's)
+    "x_est_m", "y_est_m", "theta_est_rad",  # the estimator's
+    "x_true_m", "y_true_m", "theta_true_rad",  # ground truth (sim only, else empty)
+    "x_ref_m", "y_ref_m", "theta_ref_rad",
+    "e_x_m", "e_y_m", "e_theta_rad",  # reference − estimate
+    "s_1", "s_2", "s_3",  # sliding variables (eq. (8))
+    "k_hat_1", "k_hat_2", "k_hat_3",  # switching gains (eq. (16))
+    "tau_r_nm", "tau_l_nm",  # torque applied (after limits)
+    "tau_req_r_nm", "tau_req_l_nm",  # torque requested by the controller
+    "duty_r", "duty_l",  # sent to the firmware
+    "saturated", "tracking", "armed",  # flags (0/1)
+    "latency_ms",  # capture → command (vision only)
+)
+
+
+def default_run_dir(root: str | Path, scenario: str, controller: str) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"{stamp}-{scenario}-{controller}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = Path(f"{base}-{n}")
+    return path
+
+
+class RunLog:
+    def __init__(self, folder: Path, config: Mapping[str, Any]) -> None:
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        with open(self.folder / "config.yaml", "w", encoding="utf-8") as fh:
+            yaml.safe_dump(_plain(config), fh, sort_keys=False)
+        self._fh = open(self.folder / "steps.csv", "w", newline="", encoding="utf-8", buffering=1)
+        self._csv = csv.writer(self._fh)
+        self._csv.writerow(STEP_COLUMNS)
+        self.rows = 0
+
+    def step(self, values: Sequence[float | int | str]) -> None:
+        self._csv.writerow(["" if v is None else (f"{v:.9g}" if isinstance(v, float) else v) for v in values])
+        self.rows += 1
+        if self.rows % 200 == 0:
+            self._fh.flush()
+
+    def event(self, t_s: float, message: str) -> None:
+        with open(self.folder / "events.log", "a", encoding="utf-8") as fh:
+            fh.write(f"{t_s:.3f} {message}\n")
+
+    def close(self, summary: Mapping[str, Any]) -> None:
+        self._fh.flush()
+        self._fh.close()
+        with open(self.folder / "summary.json", "w", encoding="utf-8") as fh:
+            json.dump(_plain(summary), fh, indent=2)
+            fh.write("\n")
+
+
+def _plain(obj: Any) -> Any:
+    """Dataclasses, tuples and numpy scalars → YAML/JSON-safe values."""
+    import dataclasses
+
+    import numpy as np
+
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {k: _plain(v) for k, v in dataclasses.asdict(obj).items()}
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def read_steps(folder: str | Path) -> dict[str, "np.ndarray"]:  # noqa: F821
+    """The step CSV as columns of floats (empty cells → NaN)."""
+    import numpy as np
+
+    path = Path(folder) / "steps.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"'{folder}' is not a run folder (no steps.csv): give the folder a run wrote")
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = [r for r in reader if len(r) == len(header)]
+    data = np.array([[float(v) if v != "" else np.nan for v in r] for r in rows]).reshape(-1, len(header))
+    return {name: data[:, i] for i, name in enumerate(header)}

@@ -1,0 +1,1 @@
+"""The simulator: plant, simulated firmware, software camera, composed as a world on a virtual clock."""
