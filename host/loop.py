@@ -9,6 +9,7 @@ longer than ``tracking_loss_timeout_s``; stop before leaving the arena; stop on 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable, Protocol
@@ -26,6 +27,7 @@ from host.scenario import Arena
 from host.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
+_NAN2 = (math.nan, math.nan)
 
 
 class Estimator(Protocol):
@@ -96,9 +98,8 @@ class ControlLoop:
         self._last_valid = est.valid
         duty = WheelDuty.zero()
         torque = np.zeros(2)
-        requested = np.full(2, np.nan)
-        s = np.full(3, np.nan)
-        k_hat = np.full(3, np.nan)
+        requested = _NAN2
+        s, k_hat = [math.nan] * 3, [math.nan] * 3
         saturated = False
         tracking = est.valid
         if est.valid:
@@ -112,8 +113,8 @@ class ControlLoop:
             duty, torque, saturated = act.duty, act.torque_nm, act.saturated
             if out.torque_nm is not None:
                 requested = out.torque_nm
-            s[: len(out.sliding_variable)] = out.sliding_variable
-            k_hat[: len(out.switching_gain)] = out.switching_gain
+            s[: len(out.sliding_variable)] = out.sliding_variable.tolist()
+            k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
         elif t - last_valid_t > cfg.tracking_loss_timeout_s:
             tracking = False  # duty stays zero: the robot stops until the marker is back
         self.link.send_duty(duty)
@@ -123,11 +124,12 @@ class ControlLoop:
         armed = telemetry is None or telemetry.state == FirmwareState.ARMED
         truth = self.truth_fn(t) if self.truth_fn is not None else None
         e = [ref.position_m[0] - est.q[0], ref.position_m[1] - est.q[1],
-             float(np.angle(np.exp(1j * (ref.heading_rad - est.q[2]))))]
+             math.remainder(ref.heading_rad - est.q[2], 2 * math.pi)]
         row = [t, *est.q, *est.q,
                *((truth.x_m, truth.y_m, truth.theta_rad) if truth else (np.nan,) * 3),
                *ref.position_m, ref.heading_rad, *e, *s, *k_hat, *torque, *requested,
                duty.right, duty.left, float(saturated), float(tracking), float(armed), np.nan]
+        row = [float(v) for v in row]  # numpy scalars are slow to format
         self.rows.append(row)
         self.run_log.step(row)
         return True

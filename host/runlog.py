@@ -50,7 +50,7 @@ class RunLog:
         self.rows = 0
 
     def step(self, values: Sequence[float | int | str]) -> None:
-        self._csv.writerow(["" if v is None else (f"{v:.9g}" if isinstance(v, float) else v) for v in values])
+        self._csv.writerow(values)  # floats as repr (round-trip exact); NaN for "not applicable"
         self.rows += 1
         if self.rows % 200 == 0:
             self._fh.flush()
@@ -97,5 +97,5 @@ def read_steps(folder: str | Path) -> dict[str, "np.ndarray"]:  # noqa: F821
         reader = csv.reader(fh)
         header = next(reader)
         rows = [r for r in reader if len(r) == len(header)]
-    data = np.array([[float(v) if v != "" else np.nan for v in r] for r in rows]).reshape(-1, len(header))
+    data = np.array([[float(v) if v not in ("", "nan") else np.nan for v in r] for r in rows]).reshape(-1, len(header))
     return {name: data[:, i] for i, name in enumerate(header)}

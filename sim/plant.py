@@ -11,6 +11,7 @@ The actuator turns duty into wheel torque: an ideal torque drive with saturation
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Callable
@@ -21,11 +22,11 @@ from host.interfaces import Pose2D
 from host.model import (RobotProfile, reduced_inertia, reduced_input_matrix, velocity_map,
                         wheel_speeds)
 
-Disturbance = Callable[[float, np.ndarray], np.ndarray]  # (t, q) -> generalised force τ_d (3)
+Disturbance = Callable[[float, np.ndarray], tuple[float, float, float]]  # (t, q) -> τ_d [N, N, N·m]
 
 
-def no_disturbance(t_s: float, q: np.ndarray) -> np.ndarray:
-    return np.zeros(3)
+def no_disturbance(t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -39,9 +40,9 @@ class PaperDisturbance:
     amplitude_n: float = 6.0
     rate_rad_s: float = 1.0
 
-    def __call__(self, t_s: float, q: np.ndarray) -> np.ndarray:
-        f = self.amplitude_n * np.sin(self.rate_rad_s * t_s)
-        return np.array([f, f, 0.0])
+    def __call__(self, t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+        f = self.amplitude_n * math.sin(self.rate_rad_s * t_s)
+        return (f, f, 0.0)
 
 
 class Plant:
@@ -59,52 +60,87 @@ class Plant:
         self.max_step_s = max_step_s
         self._m_nu_inv = np.linalg.inv(reduced_inertia(g.mass_kg, g.inertia_kg_m2, g.com_offset_m))
         self._b_nu = reduced_input_matrix(g)
+        f = profile.friction
+        self._consts = (g.wheel_radius_m, g.half_track_m, g.com_offset_m, f.viscous_nm_s_per_rad,
+                        f.coulomb_nm, self._m_nu_inv[0, 0], self._m_nu_inv[1, 1])
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(16, int(history_s / max_step_s) + 2))
-        self._history.append((0.0, self.q.copy()))
+        self._history.append((0.0, tuple(float(v) for v in self.q)))
         self.last_torque_nm = np.zeros(2)
 
     # ---------------------------------------------------------------- physics
+    # Scalar arithmetic on purpose: these run four times per step, and numpy's per-call
+    # overhead on 2-vectors would dominate (host bench control measures the plant step).
     def wheel_torque_nm(self, duty: np.ndarray, nu: np.ndarray) -> np.ndarray:
         """Torque the actuator delivers at each wheel for this duty (before friction)."""
-        act = self.profile.actuator
-        duty = np.clip(np.asarray(duty, float), -1.0, 1.0)
-        if act.kind == "torque":
-            return duty * act.torque_limit_nm
-        motor = act.motor
-        assert motor is not None
-        levels = (1 << motor.pwm_bits) - 1
-        duty = np.round(duty * levels) / levels  # the firmware's 8-bit compare register
-        return motor.wheel_torque_nm(duty, wheel_speeds(nu, self.profile.geometry))
+        return np.array(self._wheel_torque(float(duty[0]), float(duty[1]), float(nu[0]), float(nu[1])))
 
-    def _friction_nm(self, nu: np.ndarray) -> np.ndarray:
-        f = self.profile.friction
-        w = wheel_speeds(nu, self.profile.geometry)
+    def _wheel_torque(self, duty_r: float, duty_l: float, v: float, w: float) -> tuple[float, float]:
+        act = self.profile.actuator
+        duty_r, duty_l = max(-1.0, min(1.0, duty_r)), max(-1.0, min(1.0, duty_l))
+        if act.kind == "torque":
+            return duty_r * act.torque_limit_nm, duty_l * act.torque_limit_nm
+        m = act.motor
+        assert m is not None
+        levels = (1 << m.pwm_bits) - 1
+        g = self.profile.geometry
+        out = []
+        for duty, speed in ((duty_r, (v + g.half_track_m * w) / g.wheel_radius_m),
+                            (duty_l, (v - g.half_track_m * w) / g.wheel_radius_m)):
+            duty = round(duty * levels) / levels  # the firmware's 8-bit compare register
+            # the bridge drops a fixed voltage while conducting: a dead band in duty
+            volts = math.copysign(max(0.0, abs(duty) * m.supply_v - m.driver_drop_v), duty)
+            current = (volts - m.back_emf_v_s_per_rad * speed) / m.resistance_ohm
+            out.append(m.gear_efficiency * m.back_emf_v_s_per_rad * current)
+        return out[0], out[1]
+
+    def _rates(self, t: float, theta: float, v: float, w: float, duty_r: float, duty_l: float
+               ) -> tuple[float, float, float, float, float, float, float]:
+        """(ẋ, ẏ, θ̇, v̇, ω̇, τ_r, τ_l) at one instant."""
+        r, half_track, d, visc, coul, inv_m, inv_j = self._consts
+        tau_r, tau_l = self._wheel_torque(duty_r, duty_l, v, w)
+        wr = (v + half_track * w) / r
+        wl = (v - half_track * w) / r
         # Coulomb friction smoothed over 0.05 rad/s so the integrator stays non-stiff
-        return f.viscous_nm_s_per_rad * w + f.coulomb_nm * np.tanh(w / 0.05)
+        net_r = tau_r - visc * wr - coul * math.tanh(wr * 20.0)
+        net_l = tau_l - visc * wl - coul * math.tanh(wl * 20.0)
+        c, s = math.cos(theta), math.sin(theta)
+        fx, fy, mz = self.disturbance(t, self.q)
+        # diag(m, I − m d²) ν̇ = SᵀB τ_net − Sᵀ τ_d
+        force = (net_r + net_l) / r - (c * fx + s * fy)
+        moment = half_track * (net_r - net_l) / r - (d * (c * fy - s * fx) + mz)
+        return (v * c - d * s * w, v * s + d * c * w, w, force * inv_m, moment * inv_j, tau_r, tau_l)
 
     def derivatives(self, t_s: float, q: np.ndarray, nu: np.ndarray, duty: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q̇, ν̇, τ) at one instant."""
-        torque = self.wheel_torque_nm(duty, nu)
-        s_map = velocity_map(q[2], self.profile.geometry.com_offset_m)
-        generalised = self._b_nu @ (torque - self._friction_nm(nu)) - s_map.T @ self.disturbance(t_s, q)
-        return s_map @ nu, self._m_nu_inv @ generalised, torque
+        r = self._rates(t_s, float(q[2]), float(nu[0]), float(nu[1]), float(duty[0]), float(duty[1]))
+        return np.array(r[:3]), np.array(r[3:5]), np.array(r[5:])
 
     def advance(self, t_to_s: float, duty: np.ndarray) -> None:
         """Integrate to ``t_to_s`` with the duty held (zero-order hold), classic RK4."""
-        duty = np.asarray(duty, float)
-        while self.t_s < t_to_s - 1e-12:
-            h = min(self.max_step_s, t_to_s - self.t_s)
-            t, q, nu = self.t_s, self.q, self.nu
-            k1q, k1n, tau = self.derivatives(t, q, nu, duty)
-            k2q, k2n, _ = self.derivatives(t + h / 2, q + h / 2 * k1q, nu + h / 2 * k1n, duty)
-            k3q, k3n, _ = self.derivatives(t + h / 2, q + h / 2 * k2q, nu + h / 2 * k2n, duty)
-            k4q, k4n, _ = self.derivatives(t + h, q + h * k3q, nu + h * k3n, duty)
-            self.q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            self.nu = nu + h / 6 * (k1n + 2 * k2n + 2 * k3n + k4n)
-            self.t_s = t + h
-            self.last_torque_nm = tau
-            self._history.append((self.t_s, self.q.copy()))
+        dr, dl = float(duty[0]), float(duty[1])
+        x, y, th = (float(v) for v in self.q)
+        v, w = float(self.nu[0]), float(self.nu[1])
+        t = self.t_s
+        rates = self._rates
+        while t < t_to_s - 1e-12:
+            h = min(self.max_step_s, t_to_s - t)
+            k1 = rates(t, th, v, w, dr, dl)
+            k2 = rates(t + h / 2, th + h / 2 * k1[2], v + h / 2 * k1[3], w + h / 2 * k1[4], dr, dl)
+            k3 = rates(t + h / 2, th + h / 2 * k2[2], v + h / 2 * k2[3], w + h / 2 * k2[4], dr, dl)
+            k4 = rates(t + h, th + h * k3[2], v + h * k3[3], w + h * k3[4], dr, dl)
+            x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            th += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            v += h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+            w += h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+            t += h
+            self._tau = (k1[5], k1[6])
+            self._history.append((t, (x, y, th)))
+        self.t_s = t
+        self.q = np.array([x, y, th])
+        self.nu = np.array([v, w])
+        self.last_torque_nm = np.array(getattr(self, "_tau", (0.0, 0.0)))
 
     # ------------------------------------------------------------- observers
     @property
@@ -122,9 +158,11 @@ class Plant:
         elif t_s <= hist[0][0]:
             q = hist[0][1]
         else:
-            times = [h[0] for h in hist]
-            i = int(np.searchsorted(times, t_s))
+            i = len(hist) - 1
+            while hist[i - 1][0] > t_s:  # recent times are asked for: search from the end
+                i -= 1
             (t0, q0), (t1, q1) = hist[i - 1], hist[i]
             w = (t_s - t0) / (t1 - t0)
-            q = q0 + w * (q1 - q0)  # θ is unwrapped in the integrator: safe to interpolate
+            # θ is unwrapped in the integrator: safe to interpolate
+            q = tuple(a + w * (b - a) for a, b in zip(q0, q1))
         return Pose2D(float(q[0]), float(q[1]), float(q[2]))

@@ -36,7 +36,7 @@ class AdaptiveSwitchingGain:
     def rate(self, sliding_variable: np.ndarray) -> np.ndarray:
         """dk̂/dt of eq. (16)."""
         c = self.config
-        gamma = 1.0 if np.max(np.abs(sliding_variable)) >= c.band else -1.0
+        gamma = 1.0 if float(np.abs(sliding_variable).max()) >= c.band else -1.0
         return c.adapt_rate * (c.adapt_offset + np.abs(sliding_variable)) ** gamma * gamma
 
     def update(self, sliding_variable: np.ndarray, dt_s: float, hold_growth: bool = False) -> np.ndarray:
@@ -45,5 +45,5 @@ class AdaptiveSwitchingGain:
         if hold_growth:
             rate = np.minimum(rate, 0.0)
         c = self.config
-        self.gain = np.clip(self.gain + dt_s * rate, c.gain_min, c.gain_max)
+        self.gain = np.minimum(np.maximum(self.gain + dt_s * rate, c.gain_min), c.gain_max)
         return self.gain

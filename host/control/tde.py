@@ -30,8 +30,8 @@ import numpy as np
 
 from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
 from host.control.base import ControlInput, ControlOutput
-from host.model import (RobotGeometry, input_matrix, point_jacobian, reduced_input_matrix,
-                        reduced_inertia, wrap_angle)
+from host.model import (RobotGeometry, input_matrix, point_jacobian, point_jacobian_solve,
+                        reduced_input_matrix, wrap_angle)
 
 
 @dataclass(frozen=True)
@@ -87,15 +87,15 @@ class TdeSlidingLaw:
 
     def switching(self, s: np.ndarray) -> np.ndarray:
         if self.boundary_layer > 0:
-            return np.clip(s / self.boundary_layer, -1.0, 1.0)
+            return np.minimum(np.maximum(s / self.boundary_layer, -1.0), 1.0)
         return np.where(s >= 0.0, 1.0, -1.0)  # eq. (17): sgn(0) = +1
 
     def acceleration_command(self, e: np.ndarray, e_dot: np.ndarray, accel_ref: np.ndarray,
                              tde_estimate: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Returns (a, s, K̂) for this instant; ``tde_estimate`` is ĥ of eq. (11)."""
         if not self.saturated:
-            self.error_integral = np.clip(self.error_integral + e * self.period_s,
-                                          -self.integral_limit, self.integral_limit)
+            lim = self.integral_limit
+            self.error_integral = np.minimum(np.maximum(self.error_integral + e * self.period_s, -lim), lim)
         s = e_dot + self.k_d * e + self.k_p * self.error_integral
         k_hat = self.gain.update(s, self.period_s, hold_growth=self.saturated).copy()
         a = (accel_ref + self.k_d * e_dot + self.k_p * e + k_hat * self.switching(s)
@@ -124,7 +124,9 @@ class TdeOutputController:
         m_bar = np.asarray(gains.nominal_inertia, float)
         # M̄_ν = Sᵀ M̄ S for M̄ = diag(m̄, m̄, Ī): diag(m̄, Ī + m̄ d²)
         self.m_bar_nu = np.diag([m_bar[0], m_bar[2] + m_bar[0] * self.d_m**2])
-        self.b_nu_inv = np.linalg.inv(reduced_input_matrix(geometry))
+        self.m_bar_nu_diag = np.diag(self.m_bar_nu).copy()
+        self.b_nu = reduced_input_matrix(geometry)
+        self.b_nu_inv = np.linalg.inv(self.b_nu)
         self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
         self._model_accel_prev = np.zeros(2)  # Ḡ(t−L) u(t−L): the nominal model's ÿ
         self._theta = 0.0
@@ -137,15 +139,13 @@ class TdeOutputController:
         e_dot = ref.velocity_m_s - x.q_dot[:2]
         h_hat = x.q_ddot_prev[:2] - self._model_accel_prev  # eq. (11)
         a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
-        j = point_jacobian(theta, self.d_m)
-        u = self.m_bar_nu @ np.linalg.solve(j, a)  # u = Ḡ⁻¹ a
+        u = self.m_bar_nu_diag * point_jacobian_solve(theta, self.d_m, a)  # u = Ḡ⁻¹ a
         torque = self.b_nu_inv @ u
         return ControlOutput(torque, None, s, k_hat)
 
     def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
-        u = reduced_input_matrix(self.geometry) @ torque_nm
-        j = point_jacobian(self._theta, self.d_m)
-        self._model_accel_prev = j @ np.linalg.solve(self.m_bar_nu, u)
+        u = self.b_nu @ torque_nm
+        self._model_accel_prev = point_jacobian(self._theta, self.d_m) @ (u / self.m_bar_nu_diag)
         self.law.saturated = saturated
 
 
