@@ -129,6 +129,7 @@ class TdeOutputController:
         self.b_nu_inv = np.linalg.inv(self.b_nu)
         self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
         self._model_accel_prev = np.zeros(2)  # Ḡ(t−L) u(t−L): the nominal model's ÿ
+        self.tde_estimate = np.zeros(2)  # ĥ of the last step (for tests and logs)
         self._theta = 0.0
 
     def step(self, x: ControlInput) -> ControlOutput:
@@ -138,6 +139,7 @@ class TdeOutputController:
         e = ref.position_m - x.q[:2]
         e_dot = ref.velocity_m_s - x.q_dot[:2]
         h_hat = x.q_ddot_prev[:2] - self._model_accel_prev  # eq. (11)
+        self.tde_estimate = h_hat
         a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
         u = self.m_bar_nu_diag * point_jacobian_solve(theta, self.d_m, a)  # u = Ḡ⁻¹ a
         torque = self.b_nu_inv @ u

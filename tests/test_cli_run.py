@@ -1,0 +1,80 @@
+"""`host run --sim` and `host report` as a user runs them, including bad input."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+
+def _one_line_error(r, *words):
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    for w in words:
+        assert w in lines[0]
+
+
+def test_unknown_scenario(host_cli):
+    _one_line_error(host_cli("run", "--sim", "--scenario", "moon"), "unknown scenario 'moon'", "paper")
+
+
+def test_unknown_controller(host_cli):
+    _one_line_error(host_cli("run", "--sim", "--controller", "pid"), "unknown controller 'pid'")
+
+
+def test_unknown_option(host_cli):
+    _one_line_error(host_cli("run", "--sim", "--warp", "9"), "--warp")
+
+
+def test_malformed_profile_file(host_cli, tmp_path):
+    bad = tmp_path / "robot.yaml"
+    bad.write_text("name: x\ngeometry: {mass_kg: heavy}\n")
+    scen = tmp_path / "scen.yaml"
+    text = (Path(__file__).parents[1] / "host/data/scenarios/bench.yaml").read_text()
+    scen.write_text(text.replace("robot: bench", f"robot: {bad}"))
+    _one_line_error(host_cli("run", "--sim", "--scenario", str(scen)), "mass_kg", "number")
+
+
+def test_invalid_yaml(host_cli, tmp_path):
+    scen = tmp_path / "scen.yaml"
+    scen.write_text("name: [unclosed\n")
+    _one_line_error(host_cli("run", "--sim", "--scenario", str(scen)), "not valid YAML")
+
+
+def test_bench_run_without_port_is_a_clear_error(host_cli):
+    _one_line_error(host_cli("run", "--camera", "0"), "--port")
+
+
+def test_run_folder_has_config_steps_summary_and_report(host_cli, tmp_path):
+    run = tmp_path / "run"
+    r = host_cli("run", "--sim", "--scenario", "bench", "--feedback", "state", "--duration", "4",
+                 "--json", "--log", str(run))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("controller", "scenario", "duration_s", "steps", "settle_s", "rms_position_error_m",
+                "max_position_error_m", "rms_heading_error_rad", "chattering_nm_per_s", "sign_changes_per_s",
+                "control_energy", "k_hat_max", "saturated_fraction", "realtime_factor"):
+        assert key in summary
+    assert summary["steps"] == 120
+    assert json.loads((run / "summary.json").read_text())["steps"] == 120
+    rows = (run / "steps.csv").read_text().strip().splitlines()
+    assert len(rows) == 121  # header + one row per step
+    assert (run / "config.yaml").is_file()
+    r = host_cli("report", str(run))
+    assert r.returncode == 0, r.stderr
+    png = run / "report.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_of_a_missing_folder(host_cli, tmp_path):
+    _one_line_error(host_cli("report", str(tmp_path / "nope")), "not a run folder")
+
+
+def test_sim_is_deterministic(host_cli, tmp_path):
+    outs = []
+    for i in range(2):
+        r = host_cli("run", "--sim", "--scenario", "bench", "--duration", "3", "--log", str(tmp_path / f"r{i}"))
+        assert r.returncode == 0
+        outs.append((tmp_path / f"r{i}" / "steps.csv").read_text())
+    assert outs[0] == outs[1]
