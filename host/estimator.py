@@ -8,12 +8,16 @@ average acceleration that the input held over that period produced, as TDE wants
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from host.model import velocity_map
+
+if TYPE_CHECKING:
+    from host.model import Actuator, RobotGeometry
 
 
 @dataclass(frozen=True)
@@ -44,3 +48,216 @@ class StateFeedbackEstimator:
             q_ddot = (q_dot - self._prev[1]) / (t_s - self._prev[0])
         self._prev = (t_s, q_dot)
         return StateEstimate(t_s, q.copy(), nu.copy(), q_dot, q_ddot)
+
+    def command_sent(self, t_s: float, duty: np.ndarray) -> None:
+        """True state needs no input history."""
+
+
+# ------------------------------------------------------------------ vision feedback
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Noise levels and timing of :class:`VisionEstimator` (units in the names)."""
+
+    position_noise_m: float = 0.002  # σ of a measured x, y
+    heading_noise_rad: float = 0.02  # σ of a measured θ
+    accel_noise_m_s2: float = 0.2  # process noise on v̇ (what the model misses between frames)
+    yaw_accel_noise_rad_s2: float = 2.0  # process noise on ω̇
+    bias_walk_m_s3: float = 0.5  # random walk of the lumped acceleration (disturbance) on v
+    bias_walk_rad_s3: float = 2.0  # … on ω
+    command_delay_s: float = 0.004  # command written → motors respond (host + link + firmware)
+    max_step_s: float = 0.005  # integration step of the prediction
+    gate_sigma: float = 6.0  # reject a measurement further than this from the prediction
+    reacquire_after_rejects: int = 5  # that many rejects in a row → restart from the measurement
+    max_age_s: float = 0.25  # no accepted measurement for this long → the estimate is invalid
+    min_confidence: float = 0.3  # measurements below this confidence are ignored
+
+
+class LinearInputModel:
+    """ν̇ = A ν + b(duty): the nominal robot and drive, linear in ν (+ the filter's bias states).
+
+    Torque drive: τ = duty · τ_max, A = 0. DC motor: τ = (η k_e / R)(V(duty) − k_e ω_wheel),
+    so the back-EMF makes A a damping matrix. M̄_ν is the controller's nominal inertia, not
+    the truth; what it gets wrong is left to the bias states.
+    """
+
+    def __init__(self, actuator: "Actuator", geometry: "RobotGeometry", m_bar_nu: np.ndarray) -> None:
+        from host.model import reduced_input_matrix
+
+        self.actuator = actuator
+        r, L = geometry.wheel_radius_m, geometry.half_track_m
+        self._input = np.linalg.solve(m_bar_nu, reduced_input_matrix(geometry))  # M̄_ν⁻¹ SᵀB
+        wheel = np.array([[1.0, L], [1.0, -L]]) / r  # ω_wheel = W ν
+        if actuator.kind == "dc_motor":
+            m = actuator.motor
+            assert m is not None
+            self._volts_gain = m.gear_efficiency * m.back_emf_v_s_per_rad / m.resistance_ohm
+            self.a_matrix = -self._input @ (self._volts_gain * m.back_emf_v_s_per_rad * wheel)
+        else:
+            self.a_matrix = np.zeros((2, 2))
+        self.supply_v = actuator.motor.supply_v if actuator.motor else 0.0
+
+    def b_vector(self, duty: np.ndarray) -> np.ndarray:
+        act = self.actuator
+        if act.kind == "torque":
+            return self._input @ (np.clip(duty, -1, 1) * act.torque_limit_nm)
+        m = act.motor
+        assert m is not None
+        volts = np.sign(duty) * np.maximum(0.0, np.abs(np.clip(duty, -1, 1)) * self.supply_v - m.driver_drop_v)
+        return self._input @ (self._volts_gain * volts)
+
+
+MeasurementFn = Callable[[], list]  # () -> new PoseMeasurement objects, oldest first
+
+
+class VisionEstimator:
+    """EKF on the unicycle with the commanded input and a lumped-disturbance state.
+
+    State X = [x, y, θ, v, ω, b_v, b_ω] at the point C. Each measurement is fused at its
+    **capture** time, propagated with the duties that were really applied then (the
+    input history), and the output is predicted to the time the next command takes effect
+    (now + ``command_delay_s``): camera latency is compensated, not ignored.
+    """
+
+    def __init__(self, model: LinearInputModel, com_offset_m: float, config: EstimatorConfig,
+                 measurements: MeasurementFn) -> None:
+        self.model = model
+        self.d_m = com_offset_m
+        self.config = config
+        self.measurements = measurements
+        self._inputs: list[tuple[float, np.ndarray]] = [(-1e9, np.zeros(2))]  # (t takes effect, duty)
+        self._anchor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, X, P) at last fusion
+        self._last_accept_s = -1e9
+        self._rejects = 0
+        self.accepted_in_a_row = 0
+        self.stats = {"accepted": 0, "rejected": 0, "ignored": 0, "reacquired": 0}
+        self._prev_out: tuple[float, np.ndarray] | None = None
+        c = config
+        self._q_diag = np.array([1e-8, 1e-8, 1e-8, c.accel_noise_m_s2**2, c.yaw_accel_noise_rad_s2**2,
+                                 c.bias_walk_m_s3**2, c.bias_walk_rad_s3**2])
+        self._r = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2])
+
+    # -------------------------------------------------------------- inputs
+    def command_sent(self, t_s: float, duty: np.ndarray) -> None:
+        """Record a duty sent at ``t_s``; it acts from ``t_s + command_delay_s``."""
+        self._inputs.append((t_s + self.config.command_delay_s, np.asarray(duty, float).copy()))
+        anchor_t = self._anchor[0] if self._anchor else t_s
+        # keep what is needed to replay from the anchor (and a margin for late frames)
+        while len(self._inputs) > 2 and self._inputs[1][0] <= anchor_t - 1.0:
+            self._inputs.pop(0)
+
+    def set_supply_voltage(self, volts: float) -> None:
+        self.model.supply_v = volts
+
+    # ----------------------------------------------------------- the filter
+    def _f(self, X: np.ndarray, duty: np.ndarray) -> np.ndarray:
+        th, v, w = X[2], X[3], X[4]
+        c, s = math.cos(th), math.sin(th)
+        nu_dot = self.model.a_matrix @ X[3:5] + self.model.b_vector(duty) + X[5:7]
+        return np.array([v * c - self.d_m * s * w, v * s + self.d_m * c * w, w, nu_dot[0], nu_dot[1], 0.0, 0.0])
+
+    def _jacobian(self, X: np.ndarray) -> np.ndarray:
+        th, v, w, d = X[2], X[3], X[4], self.d_m
+        c, s = math.cos(th), math.sin(th)
+        F = np.zeros((7, 7))
+        F[0, 2], F[0, 3], F[0, 4] = -v * s - d * c * w, c, -d * s
+        F[1, 2], F[1, 3], F[1, 4] = v * c - d * s * w, s, d * c
+        F[2, 4] = 1.0
+        F[3:5, 3:5] = self.model.a_matrix
+        F[3:5, 5:7] = np.eye(2)
+        return F
+
+    def _propagate(self, t0: float, X: np.ndarray, P: np.ndarray | None, t1: float
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Integrate from t0 to t1 through the input history (Heun steps; P by F P Fᵀ + Q h)."""
+        t = t0
+        inputs = self._inputs
+        i = max(0, _last_index_at_or_before(inputs, t0))
+        while t < t1 - 1e-12:
+            duty = inputs[i][1]
+            seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
+            t_stop = min(t1, seg_end)
+            while t < t_stop - 1e-12:
+                h = min(self.config.max_step_s, t_stop - t)
+                k1 = self._f(X, duty)
+                k2 = self._f(X + h * k1, duty)
+                if P is not None:
+                    F = np.eye(7) + h * self._jacobian(X)
+                    P = F @ P @ F.T + np.diag(self._q_diag) * h
+                X = X + 0.5 * h * (k1 + k2)
+                t += h
+            if t_stop == seg_end:
+                i += 1
+        return X, P
+
+    def _fuse(self, m) -> None:
+        c = self.config
+        if m.pose is None or m.confidence < c.min_confidence:
+            self.stats["ignored"] += 1
+            self.accepted_in_a_row = 0
+            return
+        z = np.array([m.pose.x_m, m.pose.y_m, m.pose.theta_rad])
+        t_m = m.capture_time_s
+        if self._anchor is None or self._rejects >= c.reacquire_after_rejects:
+            if self._anchor is not None:
+                self.stats["reacquired"] += 1
+            X = np.array([*z, 0.0, 0.0, 0.0, 0.0])
+            P = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2,
+                         0.3**2, 2.0**2, 1.0**2, 10.0**2])
+            self._anchor, self._rejects = (t_m, X, P), 0
+            self._last_accept_s, self.accepted_in_a_row = t_m, 1
+            self.stats["accepted"] += 1
+            return
+        t_a, X, P = self._anchor
+        if t_m < t_a:  # out of order: older than what we have fused
+            self.stats["ignored"] += 1
+            return
+        X, P = self._propagate(t_a, X, P, t_m)
+        assert P is not None
+        innovation = z - X[:3]
+        innovation[2] = math.remainder(innovation[2], 2 * math.pi)
+        S = P[:3, :3] + self._r
+        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        if d2 > c.gate_sigma**2:
+            self._rejects += 1
+            self.stats["rejected"] += 1
+            self.accepted_in_a_row = 0
+            self._anchor = (t_m, X, P)  # keep predicting, unfused
+            return
+        K = P[:, :3] @ np.linalg.inv(S)
+        X = X + K @ innovation
+        P = (np.eye(7) - K[:, :3] @ np.eye(3, 7)) @ P
+        self._anchor = (t_m, X, P)
+        self._rejects = 0
+        self._last_accept_s = t_m
+        self.accepted_in_a_row += 1
+        self.stats["accepted"] += 1
+
+    # -------------------------------------------------------------- output
+    def estimate(self, t_s: float) -> StateEstimate:
+        for m in self.measurements():
+            self._fuse(m)
+        if self._anchor is None:
+            return StateEstimate(t_s, np.zeros(3), np.zeros(2), np.zeros(3), np.zeros(3), valid=False)
+        t_a, X, _ = self._anchor
+        X, _ = self._propagate(t_a, X, None, t_s + self.config.command_delay_s)
+        q, nu = X[:3].copy(), X[3:5].copy()
+        q_dot = velocity_map(q[2], self.d_m) @ nu
+        if self._prev_out is None or t_s <= self._prev_out[0]:
+            q_ddot = np.zeros(3)
+        else:
+            q_ddot = (q_dot - self._prev_out[1]) / (t_s - self._prev_out[0])
+        self._prev_out = (t_s, q_dot)
+        valid = (t_s - self._last_accept_s) <= self.config.max_age_s
+        return StateEstimate(t_s, q, nu, q_dot, q_ddot, valid=valid)
+
+    @property
+    def lumped_acceleration(self) -> np.ndarray:
+        """The filter's estimate of what the nominal model misses, [b_v, b_ω]."""
+        return self._anchor[1][5:7].copy() if self._anchor else np.zeros(2)
+
+
+def _last_index_at_or_before(inputs: list[tuple[float, np.ndarray]], t: float) -> int:
+    i = len(inputs) - 1
+    while i > 0 and inputs[i][0] > t:
+        i -= 1
+    return i

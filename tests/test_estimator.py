@@ -1,0 +1,83 @@
+"""The vision estimator against the plant's ground truth, with camera latency and noise."""
+
+import math
+
+import numpy as np
+import pytest
+
+from host.control import load_gains
+from host.estimator import EstimatorConfig, LinearInputModel, VisionEstimator
+from host.interfaces import Pose2D, PoseMeasurement
+from host.model import load_profile
+from sim.plant import Plant
+
+FRAME_S, LATENCY_S, SIGMA_M, SIGMA_RAD = 1 / 30, 0.060, 0.0015, 0.01
+
+
+def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_rad=SIGMA_RAD),
+         frames=450, outlier_every=0, blackout=None, seed=0):
+    """Drive the bench plant open loop with varying duties; a camera sees it 60 ms late."""
+    prof, gains = load_profile("bench"), load_gains("bench")
+    g = prof.geometry
+    mb = gains.tde.nominal_inertia
+    model = LinearInputModel(prof.actuator, g, np.diag([mb[0], mb[2] + mb[0] * g.com_offset_m**2]))
+    plant = Plant(prof, np.array([0.0, 0.0, 0.3]), max_step_s=0.002)
+    rng = np.random.default_rng(seed)
+    queue: list[tuple[float, PoseMeasurement]] = []
+    now = [0.0]
+
+    def arrived():
+        out = []
+        while queue and queue[0][0] <= now[0] + 1e-9:
+            out.append(queue.pop(0)[1])
+        return out
+
+    est = VisionEstimator(model, g.com_offset_m, estimator_cfg, arrived)
+    duty = np.zeros(2)
+    rows = []
+    for k in range(frames):
+        t = now[0] = k * FRAME_S
+        p = plant.pose_at(t)
+        seen = Pose2D(p.x_m + rng.normal(0, SIGMA_M), p.y_m + rng.normal(0, SIGMA_M),
+                      p.theta_rad + rng.normal(0, SIGMA_RAD))
+        if outlier_every and k % outlier_every == 0:
+            seen = Pose2D(seen.x_m + 0.3, seen.y_m - 0.2, seen.theta_rad)  # a similar-coloured object
+        if blackout and blackout[0] <= k < blackout[1]:
+            seen = None
+        queue.append((t + LATENCY_S, PoseMeasurement(t, seen, 1.0 if seen else 0.0)))
+        e = est.estimate(t)
+        plant.advance(t + estimator_cfg.command_delay_s, duty)  # the previous command still acts
+        truth, truth_nu = plant.pose(), plant.nu.copy()
+        delayed = plant.pose_at(t - LATENCY_S)
+        duty = np.array([0.6 + 0.3 * math.sin(0.5 * t), 0.6 + 0.3 * math.cos(0.7 * t)])
+        est.command_sent(t, duty)
+        plant.advance(t + FRAME_S, duty)
+        rows.append((k, e.valid, math.hypot(e.q[0] - truth.x_m, e.q[1] - truth.y_m),
+                     abs(math.remainder(e.q[2] - truth.theta_rad, 2 * math.pi)), abs(e.nu[0] - truth_nu[0]),
+                     math.hypot(delayed.x_m - truth.x_m, delayed.y_m - truth.y_m)))
+    return est, np.array(rows, dtype=float)
+
+
+def test_latency_is_compensated_and_noise_filtered():
+    est, r = _run()
+    settled = r[30:]
+    rms_pos = np.sqrt(np.mean(settled[:, 2] ** 2))
+    rms_stale = np.sqrt(np.mean(settled[:, 5] ** 2))  # using the newest frame as if it were now
+    assert rms_pos < 0.004
+    assert rms_pos < 0.25 * rms_stale
+    assert np.sqrt(np.mean(settled[:, 3] ** 2)) < 0.02  # heading [rad]
+    assert np.sqrt(np.mean(settled[:, 4] ** 2)) < 0.03  # speed [m/s]
+    assert est.stats["rejected"] == 0
+
+
+def test_outliers_are_rejected_not_followed():
+    est, r = _run(outlier_every=15)
+    assert est.stats["rejected"] >= 25
+    assert np.max(r[30:, 2]) < 0.02  # never jumps towards the 0.36 m outliers
+
+
+def test_blackout_invalidates_then_reacquires():
+    est, r = _run(blackout=(200, 240))
+    valid = r[:, 1].astype(bool)
+    assert valid[190] and not valid[235]  # stale after max_age_s
+    assert valid[260] and r[270, 2] < 0.005  # back and accurate
