@@ -1,9 +1,17 @@
-"""The control loop: estimator → controller → actuation → link, once per period.
+"""The control loop: estimator → controller → actuation → link, once per tick.
 
-The same loop runs on the bench (wall clock, camera, serial link) and in the sim
-(virtual clock, software camera or true state, simulated firmware). It owns the
-run-time safety rules: nothing moves until armed; stop when the pose is unknown for
-longer than ``tracking_loss_timeout_s``; stop before leaving the arena; stop on exit.
+The same loop runs on the bench (wall clock, paced by camera frames, serial link) and
+in the sim (virtual clock, fixed rate, simulated firmware). It owns the run-time safety
+rules (docs/bench.md):
+
+* nothing moves until armed (the CLI asks, or ``--yes``);
+* pose unknown for longer than the estimator's ``max_age_s`` → zero duty; motion resumes
+  only after ``resume_after_frames`` good measurements in a row, with a fresh controller;
+* firmware not ARMED (failsafe after a link loss, a reset) → zero duty, report, wait for
+  the link to be re-armed (``rearm``: the CLI's prompt or ``--yes``);
+* estimated speed above ``max_speed_m_s`` → zero duty;
+* the robot at the arena margin → stop and end the run;
+* exit, Ctrl-C, SIGTERM → stop sent, run log flushed.
 """
 
 from __future__ import annotations
@@ -20,93 +28,186 @@ from host.actuation import Actuation
 from host.control.base import ControlInput, Controller
 from host.estimator import StateEstimate
 from host.interfaces import Clock, FirmwareState, Link, Pose2D, WheelDuty
-from host.metrics import summarise
+from host.metrics import summarise, timing_summary
 from host.model import RobotGeometry, wheel_speeds
 from host.runlog import STEP_COLUMNS, RunLog
 from host.scenario import Arena
 from host.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
-_NAN2 = (math.nan, math.nan)
+_NAN3 = (math.nan, math.nan, math.nan)
 
 
 class Estimator(Protocol):
     def estimate(self, t_s: float) -> StateEstimate: ...
 
+    def command_sent(self, t_s: float, duty: np.ndarray) -> None: ...
+
+
+class Pacer(Protocol):
+    def wait(self) -> bool:
+        """Block until the next control instant; False when the source has ended."""
+
+
+class FixedRatePacer:
+    """Ticks every ``period_s`` on the clock (the sim, and state feedback)."""
+
+    def __init__(self, clock: Clock, period_s: float) -> None:
+        self.clock, self.period_s = clock, period_s
+        self._t0 = clock.now_s()
+        self._k = 0
+
+    def wait(self) -> bool:
+        self.clock.sleep_until(self._t0 + self._k * self.period_s)
+        self._k += 1
+        return True
+
+
+class FramePacer:
+    """Ticks when the camera delivers a frame (the bench): the control rate is the frame rate."""
+
+    def __init__(self, wait_frame: Callable[[float], bool], timeout_s: float = 0.5) -> None:
+        self.wait_frame, self.timeout_s = wait_frame, timeout_s
+
+    def wait(self) -> bool:
+        self.wait_frame(self.timeout_s)  # a timeout still ticks: the estimate then ages out
+        return True
+
 
 @dataclass(frozen=True)
 class LoopConfig:
-    period_s: float
+    period_s: float  # nominal control period (the controller's T_s)
     duration_s: float
     settle_s: float
     arena: Arena | None = None
-    tracking_loss_timeout_s: float = 0.3  # pose unknown this long → stop the motors
+    max_speed_m_s: float = 1e9  # |v̂| above this → zero duty
+    resume_after_frames: int = 5  # good measurements in a row before moving again
+    latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
 
 
 class ControlLoop:
-    def __init__(self, config: LoopConfig, clock: Clock, estimator: Estimator, controller: Controller,
-                 actuation: Actuation, link: Link, trajectory: Trajectory, geometry: RobotGeometry,
-                 run_log: RunLog, truth_fn: Callable[[float], Pose2D] | None = None) -> None:
+    def __init__(self, config: LoopConfig, clock: Clock, pacer: Pacer, estimator: Estimator,
+                 controller_factory: Callable[[], Controller], actuation: Actuation, link: Link,
+                 trajectory: Trajectory, geometry: RobotGeometry, run_log: RunLog,
+                 truth_fn: Callable[[float], Pose2D] | None = None,
+                 capture_time_fn: Callable[[], float | None] | None = None,
+                 rearm: Callable[[], bool] | None = None,
+                 accepted_in_a_row: Callable[[], int] | None = None) -> None:
         self.config = config
         self.clock = clock
+        self.pacer = pacer
         self.estimator = estimator
-        self.controller = controller
+        self.controller_factory = controller_factory
+        self.controller = controller_factory()
         self.actuation = actuation
         self.link = link
         self.trajectory = trajectory
         self.geometry = geometry
         self.run_log = run_log
         self.truth_fn = truth_fn
+        self.capture_time_fn = capture_time_fn
+        self.rearm = rearm
+        self.accepted_in_a_row = accepted_in_a_row
         self.rows: list[list[float]] = []
+        self.host_ms: list[float] = []  # wall time from tick to command written
+        self.tick_times: list[float] = []
         self.stop_reason = "completed"
+        self.events: dict[str, int] = {"tracking_lost": 0, "link_not_armed": 0, "speed_limit": 0,
+                                       "rearmed": 0}
+        self._holding = False  # motion held (tracking lost / link not armed / speed)
+        self._hold_reason = ""
 
+    # ------------------------------------------------------------------ run
     def run(self) -> dict:
         cfg = self.config
         t0 = self.clock.now_s()
         wall0 = time.perf_counter()
-        n_steps = int(round(cfg.duration_s / cfg.period_s))
-        last_valid_s = t0
         try:
-            for k in range(n_steps):
-                t_tick = t0 + k * cfg.period_s
-                self.clock.sleep_until(t_tick)
-                t = self.clock.now_s() - t0
-                if not self._step(t, last_valid_s - t0):
+            while True:
+                if not self.pacer.wait():
+                    self.stop_reason = "camera ended"
                     break
-                if self._last_valid:
-                    last_valid_s = t + t0
+                t = self.clock.now_s() - t0
+                if t >= cfg.duration_s - 1e-9:
+                    break
+                if not self._step(t, t0):
+                    break
         except KeyboardInterrupt:
             self.stop_reason = "interrupted"
             self.run_log.event(self.clock.now_s() - t0, "interrupted: motors stopped")
         finally:
             self.link.stop()
+            self.run_log.flush()
         wall = time.perf_counter() - wall0
         cols = {name: np.array([r[i] for r in self.rows], dtype=float) for i, name in enumerate(STEP_COLUMNS)}
         summary = summarise(cols, cfg.settle_s)
-        summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if len(self.rows) else 0.0
+        summary.update(timing_summary(cols, self.host_ms, self.tick_times, cfg.period_s))
+        summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if self.rows else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")
         summary["stop_reason"] = self.stop_reason
+        summary["safety_events"] = dict(self.events)
+        budget = cfg.latency_budget_ms
+        if budget is not None and summary.get("latency_ms_p99", 0.0) > budget:
+            msg = (f"capture-to-command latency p99 {summary['latency_ms_p99']:.0f} ms exceeds the "
+                   f"{budget:.0f} ms the controller was tuned for")
+            log.warning(msg)
+            self.run_log.event(summary["duration_s"], "warning: " + msg)
         return summary
 
-    _last_valid = True
+    # ----------------------------------------------------------------- step
+    def _hold(self, t: float, reason: str) -> None:
+        if not self._holding or reason != self._hold_reason:
+            self.run_log.event(t, f"motion held: {reason}")
+            log.warning("motion held at t=%.2f s: %s", t, reason)
+        self._holding, self._hold_reason = True, reason
 
-    def _step(self, t: float, last_valid_t: float) -> bool:
+    def _may_move(self, t: float, est: StateEstimate, telemetry) -> bool:
+        cfg = self.config
+        if telemetry is not None and telemetry.state != FirmwareState.ARMED:
+            if self._hold_reason != "firmware not armed":
+                self.events["link_not_armed"] += 1
+            self._hold(t, "firmware not armed")
+            if self.rearm is not None and self.rearm():
+                self.events["rearmed"] += 1
+                self.run_log.event(t, "re-armed")
+            return False
+        if not est.valid:
+            if self._hold_reason != "tracking lost":
+                self.events["tracking_lost"] += 1
+            self._hold(t, "tracking lost")
+            return False
+        if abs(est.nu[0]) > cfg.max_speed_m_s:
+            self.events["speed_limit"] += 1
+            self._hold(t, f"speed {est.nu[0]:.2f} m/s over the {cfg.max_speed_m_s:.2f} m/s limit")
+            return False
+        if self._holding:
+            good = self.accepted_in_a_row() if self.accepted_in_a_row else cfg.resume_after_frames
+            if good < cfg.resume_after_frames:
+                return False
+            self.run_log.event(t, f"motion resumed ({self._hold_reason} cleared)")
+            self._holding, self._hold_reason = False, ""
+            self.controller = self.controller_factory()  # integrals and TDE memory are stale
+        return True
+
+    def _step(self, t: float, t0: float) -> bool:
         """One control instant; False ends the run."""
+        wall_start = time.perf_counter()
         cfg = self.config
         est = self.estimator.estimate(t)
         ref = self.trajectory.sample(t)
-        self._last_valid = est.valid
+        telemetry = self.link.latest_telemetry()
+        if telemetry is not None:
+            self.actuation.set_supply_voltage(telemetry.battery_v)
+        if est.valid and cfg.arena is not None and self._outside_arena(est.q):
+            self.stop_reason = "arena edge"
+            self.run_log.event(t, f"robot at ({est.q[0]:.3f}, {est.q[1]:.3f}) m reached the arena margin: stopped")
+            return False
         duty = WheelDuty.zero()
-        torque = np.zeros(2)
-        requested = _NAN2
-        s, k_hat = [math.nan] * 3, [math.nan] * 3
+        torque, requested = (0.0, 0.0), (math.nan, math.nan)
+        s, k_hat = list(_NAN3), list(_NAN3)
         saturated = False
-        tracking = est.valid
-        if est.valid:
-            if cfg.arena is not None and self._outside_arena(est.q):
-                self.stop_reason = "arena edge"
-                self.run_log.event(t, f"robot at ({est.q[0]:.3f}, {est.q[1]:.3f}) m reached the arena margin: stopped")
-                return False
+        moving = self._may_move(t, est, telemetry)
+        if moving:
             out = self.controller.step(ControlInput(t, est.q, est.nu, est.q_dot, est.q_ddot_prev, ref))
             act = self.actuation.command(out, wheel_speeds(est.nu, self.geometry))
             self.controller.applied(act.torque_nm, act.saturated)
@@ -115,20 +216,20 @@ class ControlLoop:
                 requested = out.torque_nm
             s[: len(out.sliding_variable)] = out.sliding_variable.tolist()
             k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
-        elif t - last_valid_t > cfg.tracking_loss_timeout_s:
-            tracking = False  # duty stays zero: the robot stops until the marker is back
         self.link.send_duty(duty)
-        telemetry = self.link.latest_telemetry()
-        if telemetry is not None:
-            self.actuation.set_supply_voltage(telemetry.battery_v)
-        armed = telemetry is None or telemetry.state == FirmwareState.ARMED
-        truth = self.truth_fn(t) if self.truth_fn is not None else None
-        e = [ref.position_m[0] - est.q[0], ref.position_m[1] - est.q[1],
-             math.remainder(ref.heading_rad - est.q[2], 2 * math.pi)]
+        self.estimator.command_sent(t, np.array([duty.right, duty.left]))
+        self.host_ms.append((time.perf_counter() - wall_start) * 1e3)
+        self.tick_times.append(t)
+        capture = self.capture_time_fn() if self.capture_time_fn else None
+        latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan
+        truth = self.truth_fn(t + t0) if self.truth_fn is not None else None
+        e_theta = math.remainder(ref.heading_rad - est.q[2], 2 * math.pi)
         row = [t, *est.q, *est.q,
-               *((truth.x_m, truth.y_m, truth.theta_rad) if truth else (np.nan,) * 3),
-               *ref.position_m, ref.heading_rad, *e, *s, *k_hat, *torque, *requested,
-               duty.right, duty.left, float(saturated), float(tracking), float(armed), np.nan]
+               *((truth.x_m, truth.y_m, truth.theta_rad) if truth else _NAN3),
+               *ref.position_m, ref.heading_rad, ref.position_m[0] - est.q[0], ref.position_m[1] - est.q[1],
+               e_theta, *s, *k_hat, *torque, *requested, duty.right, duty.left, float(saturated),
+               float(est.valid), float(telemetry is None or telemetry.state == FirmwareState.ARMED),
+               latency_ms, float(moving)]
         row = [float(v) for v in row]  # numpy scalars are slow to format
         self.rows.append(row)
         self.run_log.step(row)

@@ -53,3 +53,23 @@ def summarise(cols: Mapping[str, np.ndarray], settle_s: float) -> dict[str, floa
         "ground_truth": bool(have_truth),
     }
     return summary
+
+
+def timing_summary(cols: Mapping[str, np.ndarray], host_ms: list[float], tick_times_s: list[float],
+                   period_s: float) -> dict[str, float]:
+    """Latency and timing: capture→command on the loop clock, host processing on the wall clock."""
+    out: dict[str, float] = {}
+    lat = cols["latency_ms"][~np.isnan(cols["latency_ms"])] if len(cols["latency_ms"]) else np.array([])
+    if len(lat):
+        out["latency_ms_p50"] = float(np.percentile(lat, 50))
+        out["latency_ms_p99"] = float(np.percentile(lat, 99))
+    if host_ms:
+        h = np.asarray(host_ms)
+        out["host_ms_p50"] = float(np.percentile(h, 50))
+        out["host_ms_p99"] = float(np.percentile(h, 99))
+        out["deadlines_missed"] = int(np.sum(h > period_s * 1e3))
+    if len(tick_times_s) > 2:
+        dt = np.diff(np.asarray(tick_times_s))
+        out["period_jitter_ms"] = float(np.std(dt) * 1e3)
+        out["period_ms_max"] = float(np.max(dt) * 1e3)
+    return out

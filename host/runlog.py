@@ -25,6 +25,7 @@ STEP_COLUMNS = (
     "duty_r", "duty_l",  # sent to the firmware
     "saturated", "tracking", "armed",  # flags (0/1)
     "latency_ms",  # capture → command (vision only)
+    "moving",  # 1 when the controller drove the motors, 0 while motion is held
 )
 
 
@@ -58,6 +59,10 @@ class RunLog:
     def event(self, t_s: float, message: str) -> None:
         with open(self.folder / "events.log", "a", encoding="utf-8") as fh:
             fh.write(f"{t_s:.3f} {message}\n")
+
+    def flush(self) -> None:
+        if not self._fh.closed:
+            self._fh.flush()
 
     def close(self, summary: Mapping[str, Any]) -> None:
         self._fh.flush()

@@ -52,7 +52,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     from host.clock import VirtualClock
     from host.control import load_gains, make_controller
     from host.estimator import StateFeedbackEstimator
-    from host.loop import ControlLoop, LoopConfig
+    from host.loop import ControlLoop, FixedRatePacer, LoopConfig
     from host.model import load_profile
     from host.runlog import RunLog, default_run_dir
     from host.scenario import load_scenario
@@ -76,7 +76,7 @@ def _run_sim(args: argparse.Namespace) -> int:
         traj_cfg = scaled_to_arena(traj_cfg, scenario.arena.width_m, scenario.arena.height_m,
                                    scenario.arena.margin_m + 0.05)
     trajectory = Trajectory(traj_cfg)
-    controller = make_controller(controller_name, profile.geometry, gains, period)
+    make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
 
     clock = VirtualClock()
     world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=args.seed)
@@ -97,8 +97,10 @@ def _run_sim(args: argparse.Namespace) -> int:
         run_log.event(0.0, "warning: " + msg)
     drive.connect()
     drive.arm()
-    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena), clock, estimator,
-                       controller, Actuation(profile.actuator), drive, trajectory, profile.geometry, run_log,
+    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena), clock,
+                       FixedRatePacer(clock, period), estimator,
+                       lambda: make_controller(controller_name, profile.geometry, gains, period),
+                       Actuation(profile.actuator), drive, trajectory, profile.geometry, run_log,
                        truth_fn=world.plant.pose_at)
     summary = loop.run()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
