@@ -78,3 +78,28 @@ def test_sim_is_deterministic(host_cli, tmp_path):
         assert r.returncode == 0
         outs.append((tmp_path / f"r{i}" / "steps.csv").read_text())
     assert outs[0] == outs[1]
+
+
+def test_sigterm_stops_flushes_and_exits_0(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "paper",
+                             "--duration", "1000", "--log", str(run)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    steps = run / "steps.csv"
+    for _ in range(600):  # wait (bounded) until the run is really stepping
+        if steps.is_file() and steps.stat().st_size > 20000:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted"
+    rows = steps.read_text().strip().splitlines()
+    assert len(rows) - 1 == summary["steps"]  # every step that ran is in the log
+    assert "interrupted" in (run / "events.log").read_text()

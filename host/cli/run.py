@@ -37,7 +37,18 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
+def _sigterm_as_interrupt() -> None:
+    """SIGTERM ends a run like Ctrl-C: stop sent, log flushed, summary written, exit 0."""
+    import signal
+
+    def handler(signum, frame):  # noqa: ANN001
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def run(args: argparse.Namespace) -> int:
+    _sigterm_as_interrupt()
     if not args.sim:
         if not args.camera or not args.port:
             raise CliError("the bench needs --camera and --port (or use --sim)")
