@@ -1,0 +1,465 @@
+"""The software camera: renders each robot's marker through the real camera model.
+
+It implements :class:`host.interfaces.Camera` on a :class:`host.clock.VirtualClock`:
+frames are captured at ``t0 + k / fps`` as the clock advances (``truth_fn(t)`` gives each
+robot's true pose at capture time ``t``), become readable ``latency_s`` later, and
+:meth:`SoftwareCamera.read` returns the newest readable frame not yet returned.
+
+The image is formed the way a webcam forms it: the background (table with a wood-like
+texture, the floor around it, distractor objects) and the marker plate with its colour
+discs are painted through the same intrinsics, distortion, floor pose and marker height
+the tracker uses; edges are anti-aliased by the pixel's footprint (sub-pixel exact), the
+exposure smears moving markers (motion blur), the lens adds a Gaussian blur, a lighting
+gradient and an optional shadow band darken parts of the table, then sensor noise,
+8-bit quantisation and JPEG compression follow.
+
+Speed (≥ 500 frames/s at 640×480): the static background is rendered once, with a small
+pool of independently noised + JPEG-compressed copies; per frame only the region around
+each marker is rendered, noised and JPEG-compressed on the 8×8 block grid, and pasted
+into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
+so a frame's pixels do not depend on which other frames were read.
+
+Ground truth in ``Frame.truth``: ``poses`` (name → Pose2D of the reference point C),
+``marker_pose`` (name → Pose2D of the patch midpoint), ``patch_px`` (name → {"front": (u, v),
+"rear": (u, v)}: the projections of the disc centres), ``marker_px`` (name → (u, v) of
+the projected patch midpoint), ``visible`` (name → whole plate inside the image).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import cv2
+import numpy as np
+import yaml
+
+from host.clock import VirtualClock
+from host.interfaces import Frame, Pose2D
+from host.vision.geometry import CalibrationFileError, CameraModel, _read_yaml, load_camera_model
+from host.vision.marker import MarkerSet, RobotMarker
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "host" / "data" / "camera" / "software_camera.yaml"
+
+
+@dataclass(frozen=True)
+class Distractor:
+    """A static object on the floor (z = 0): a disc (``size_m = (radius,)``) or a rectangle."""
+
+    shape: str  # "disc" or "rect"
+    x_m: float
+    y_m: float
+    size_m: tuple[float, ...]  # (radius,) or (length, width)
+    bgr: tuple[int, int, int]
+    angle_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Multiplicative gain: a linear gradient across the image plus an optional shadow band."""
+
+    min_gain: float = 0.7  # gain at the dark end of the gradient (1.0 at the bright end)
+    direction_rad: float = 0.5  # gradient direction on the floor (bright toward this direction)
+    shadow_gain: float = 1.0  # < 1: a soft shadow band across the table
+    shadow_x_m: float = 0.0  # band centre line x = shadow_x_m (floor frame)
+    shadow_width_m: float = 0.15
+    shadow_edge_m: float = 0.04  # soft edge (penumbra) width
+
+
+@dataclass(frozen=True)
+class SoftwareCameraConfig:
+    camera: CameraModel
+    markers: MarkerSet
+    fps: float = 30.0
+    latency_s: float = 0.060  # capture → readable
+    exposure_s: float = 0.010  # motion blur length
+    noise_sigma_dn: float = 2.5  # sensor noise, 8-bit digital numbers
+    blur_sigma_px: float = 0.5  # lens / demosaicing blur
+    jpeg_quality: int = 80  # 0 = no compression
+    drop_probability: float = 0.0  # a captured frame is lost with this probability
+    lighting: Lighting = field(default_factory=Lighting)
+    distractors: tuple[Distractor, ...] = ()
+    table_size_m: tuple[float, float] = (2.0, 1.5)  # centred on the floor origin
+    table_bgr: tuple[int, int, int] = (95, 130, 165)
+    floor_bgr: tuple[int, int, int] = (70, 70, 75)
+    background_pool: int = 6  # independently noised background copies
+    motion_samples: int = 3  # sub-exposure samples for motion blur
+
+    def with_(self, **changes: Any) -> "SoftwareCameraConfig":
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+def load_software_camera_config(path: Path | None = None, **overrides: Any) -> SoftwareCameraConfig:
+    """Read a software camera YAML (default: ``host/data/camera/software_camera.yaml``).
+
+    ``camera``, ``floor`` and ``markers`` are paths relative to the YAML file.
+    """
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    data = _read_yaml(path, "software camera config", "see host/data/camera/software_camera.yaml for the format")
+    base = path.parent
+    try:
+        model = load_camera_model(base / data["camera"], base / data["floor"])
+        markers = MarkerSet.load(base / data["markers"])
+        light = Lighting(**data.get("lighting", {}))
+        distractors = tuple(
+            Distractor(
+                shape=str(d["shape"]),
+                x_m=float(d["x_m"]),
+                y_m=float(d["y_m"]),
+                size_m=tuple(float(v) for v in d["size_m"]),
+                bgr=tuple(int(v) for v in d["bgr"]),
+                angle_rad=float(d.get("angle_rad", 0.0)),
+            )
+            for d in data.get("distractors", [])
+        )
+        simple = {
+            k: data[k]
+            for k in (
+                "fps", "latency_s", "exposure_s", "noise_sigma_dn", "blur_sigma_px", "jpeg_quality",
+                "drop_probability", "background_pool", "motion_samples",
+            )
+            if k in data
+        }
+        for k in ("table_size_m", "table_bgr", "floor_bgr"):
+            if k in data:
+                simple[k] = tuple(data[k])
+    except (KeyError, TypeError) as exc:
+        raise CalibrationFileError(f"software camera config '{path}' is malformed (missing or bad {exc})") from None
+    cfg = SoftwareCameraConfig(camera=model, markers=markers, lighting=light, distractors=distractors, **simple)
+    return cfg.with_(**overrides) if overrides else cfg
+
+
+# --------------------------------------------------------------------------- renderer
+def _ramp(signed_distance_m: np.ndarray, footprint_m: float) -> np.ndarray:
+    """Area coverage of a pixel whose centre is ``signed_distance`` inside an edge."""
+    return np.clip(0.5 + signed_distance_m / footprint_m, 0.0, 1.0)
+
+
+class MarkerRenderer:
+    """Stateless-per-frame renderer; the software camera adds timing on top."""
+
+    def __init__(self, config: SoftwareCameraConfig, seed: int = 0) -> None:
+        self.config = config
+        self.seed = int(seed)
+        cam = config.camera
+        self.width_px, self.height_px = cam.width_px, cam.height_px
+        h, w = self.height_px, self.width_px
+        # Ray of every pixel centre in the floor frame (undistorted once, exactly).
+        uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        xy_n = cam.undistort_normalised(np.column_stack([uu.ravel(), vv.ravel()]))
+        rays_cam = np.column_stack([xy_n, np.ones(len(xy_n))])
+        rays = rays_cam @ cam._r
+        self._dx = rays[:, 0].reshape(h, w)
+        self._dy = rays[:, 1].reshape(h, w)
+        self._dz = rays[:, 2].reshape(h, w)
+        self._c = cam._c.copy()
+        self._gain = self._lighting_gain()
+        self._clean_bg = self._render_background()  # float32 H×W×3, lit, no noise
+        rng = np.random.default_rng([self.seed, 0x5EED])
+        self._noise_pool = rng.standard_normal(1 << 21).astype(np.float32) * np.float32(config.noise_sigma_dn)
+        self._bg_pool = [self._finish(self._clean_bg, rng) for _ in range(max(1, config.background_pool))]
+        self._rect_cache: dict[float, float] = {}
+
+    # -- static parts ----------------------------------------------------------------
+    def _plane(self, z_m: float, sl: tuple[slice, slice] = (slice(None), slice(None))) -> tuple[np.ndarray, np.ndarray]:
+        s = (z_m - self._c[2]) / self._dz[sl]
+        return self._c[0] + s * self._dx[sl], self._c[1] + s * self._dy[sl]
+
+    def _lighting_gain(self) -> np.ndarray:
+        li = self.config.lighting
+        x, y = self._plane(0.0)
+        proj = x * math.cos(li.direction_rad) + y * math.sin(li.direction_rad)
+        lo, hi = float(proj.min()), float(proj.max())
+        g = li.min_gain + (1.0 - li.min_gain) * (proj - lo) / max(hi - lo, 1e-9)
+        if li.shadow_gain < 1.0:
+            inside = np.clip((li.shadow_width_m / 2 - np.abs(x - li.shadow_x_m)) / li.shadow_edge_m + 0.5, 0.0, 1.0)
+            g = g * (1.0 - (1.0 - li.shadow_gain) * inside)
+        return g.astype(np.float32)
+
+    def _render_background(self) -> np.ndarray:
+        cfg = self.config
+        x, y = self._plane(0.0)
+        foot = self.config.camera.metres_per_pixel((self.width_px / 2, self.height_px / 2), 0.0)
+        lt, wt = cfg.table_size_m
+        table = _ramp(lt / 2 - np.abs(x), foot) * _ramp(wt / 2 - np.abs(y), foot)
+        # wood-like texture: grain along x with slow variation, ±6 %
+        grain = 1.0 + 0.04 * np.sin(2 * math.pi * (y * 9.0 + 0.3 * np.sin(x * 3.0))) + 0.02 * np.sin(
+            2 * math.pi * (y * 31.0 + x * 0.7)
+        )
+        img = np.empty((self.height_px, self.width_px, 3), np.float32)
+        for ch in range(3):
+            img[..., ch] = (table * grain * cfg.table_bgr[ch] + (1 - table) * cfg.floor_bgr[ch]).astype(np.float32)
+        for d in cfg.distractors:
+            cov = self._shape_coverage(d.shape, x - d.x_m, y - d.y_m, d.angle_rad, d.size_m, foot)
+            img = img * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+        img *= self._gain[..., None]
+        if cfg.blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px)
+        return img.astype(np.float32)
+
+    @staticmethod
+    def _shape_coverage(
+        shape: str, dx: np.ndarray, dy: np.ndarray, angle: float, size: Sequence[float], foot: float
+    ) -> np.ndarray:
+        c, s = math.cos(angle), math.sin(angle)
+        lx = c * dx + s * dy
+        ly = -s * dx + c * dy
+        if shape == "disc":
+            return _ramp(size[0] - np.hypot(lx, ly), foot).astype(np.float32)
+        if shape == "rect":
+            return (_ramp(size[0] / 2 - np.abs(lx), foot) * _ramp(size[1] / 2 - np.abs(ly), foot)).astype(np.float32)
+        raise ValueError(f"distractor shape must be 'disc' or 'rect', got '{shape}'")
+
+    def _noise(self, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+        n = int(np.prod(shape))
+        start = int(rng.integers(0, self._noise_pool.size - n))
+        return self._noise_pool[start : start + n].reshape(shape)
+
+    def _finish(self, img_f: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Noise, quantisation and JPEG of a float image (a whole frame or a block-aligned ROI)."""
+        out = img_f + self._noise(img_f.shape, rng) if self.config.noise_sigma_dn > 0 else img_f
+        out = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+        q = self.config.jpeg_quality
+        if q > 0:
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(q)])
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return out
+
+    # -- per frame -------------------------------------------------------------------
+    def marker_points_px(self, robot: RobotMarker, marker_pose: Pose2D) -> dict[str, tuple[float, float]]:
+        """Projections of the disc centres and of the patch midpoint."""
+        c, s = math.cos(marker_pose.theta_rad), math.sin(marker_pose.theta_rad)
+        pts = [[marker_pose.x_m + p.offset_m * c, marker_pose.y_m + p.offset_m * s, robot.height_m] for p in robot.patches]
+        pts.append([marker_pose.x_m, marker_pose.y_m, robot.height_m])
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts))
+        names = ["front", "rear"][: len(robot.patches)] + ["centre"]
+        return {n: (float(u), float(v)) for n, (u, v) in zip(names, uv)}
+
+    def _roi(self, robot: RobotMarker, poses: Sequence[Pose2D]) -> tuple[int, int, int, int] | None:
+        plate = robot.plate
+        half = 0.5 * math.hypot(plate.length_m, plate.width_m) if plate else max(
+            abs(p.offset_m) + p.radius_m for p in robot.patches
+        )
+        pts = []
+        for p in poses:
+            for a in np.linspace(0, 2 * math.pi, 8, endpoint=False):
+                pts.append([p.x_m + half * math.cos(a), p.y_m + half * math.sin(a), robot.height_m])
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts))
+        pad = 3 + 3 * self.config.blur_sigma_px
+        u0, v0 = np.floor(uv.min(axis=0) - pad).astype(int)
+        u1, v1 = np.ceil(uv.max(axis=0) + pad).astype(int)
+        # JPEG works on 8×8 blocks of the full frame: keep the ROI on that grid.
+        u0, v0 = max(0, (u0 // 8) * 8), max(0, (v0 // 8) * 8)
+        u1, v1 = min(self.width_px, -(-u1 // 8) * 8), min(self.height_px, -(-v1 // 8) * 8)
+        if u1 <= u0 or v1 <= v0:
+            return None
+        return u0, v0, u1, v1
+
+    def _paint_robot(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
+        """Paint the plate and discs into ``img``, a float array covering exactly ``roi``."""
+        u0, v0, u1, v1 = roi
+        sl = (slice(v0, v1), slice(u0, u1))
+        x, y = self._plane(robot.height_m, sl)
+        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
+        layers: list[tuple[np.ndarray, tuple[int, int, int]]] = []
+        n = len(poses)
+        plate_cov = None
+        disc_cov = [None] * len(robot.patches)
+        for p in poses:
+            c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
+            dx, dy = x - p.x_m, y - p.y_m
+            lx = c * dx + s * dy
+            ly = -s * dx + c * dy
+            if robot.plate is not None:
+                cov = _ramp(robot.plate.length_m / 2 - np.abs(lx), foot) * _ramp(robot.plate.width_m / 2 - np.abs(ly), foot)
+                plate_cov = cov if plate_cov is None else plate_cov + cov
+            for i, patch in enumerate(robot.patches):
+                cov = _ramp(patch.radius_m - np.hypot(lx - patch.offset_m, ly), foot)
+                disc_cov[i] = cov if disc_cov[i] is None else disc_cov[i] + cov
+        if plate_cov is not None:
+            layers.append((plate_cov / n, robot.plate.bgr))
+        for i, patch in enumerate(robot.patches):
+            layers.append((disc_cov[i] / n, patch.bgr))
+        gain = self._gain[sl]
+        for cov, bgr in layers:
+            # Averaging coverage over the exposure is exact for a layer over a static
+            # background; between two moving layers it is a close approximation.
+            cov = cov.astype(np.float32)[..., None]
+            colour = np.asarray(bgr, np.float32) * gain[..., None]
+            img *= 1 - cov
+            img += cov * colour
+
+    def render(
+        self,
+        capture_time_s: float,
+        marker_poses: Mapping[str, Pose2D],
+        index: int,
+        velocities: Mapping[str, tuple[float, float, float]] | None = None,
+        reference_poses: Mapping[str, Pose2D] | None = None,
+    ) -> Frame:
+        """Render one frame with the markers at ``marker_poses`` (patch midpoints).
+
+        ``velocities`` (name → (ẋ, ẏ, θ̇)) smear the marker over the exposure.
+        """
+        cfg = self.config
+        rng = np.random.default_rng([self.seed, int(index) + 1])
+        img = self._bg_pool[int(rng.integers(0, len(self._bg_pool)))].copy()
+        truth: dict[str, Any] = {
+            "capture_time_s": capture_time_s,
+            "index": index,
+            "poses": dict(reference_poses or {}),
+            "marker_pose": dict(marker_poses),
+            "patch_px": {},
+            "marker_px": {},
+            "visible": {},
+        }
+        for name, pose in marker_poses.items():
+            robot = cfg.markers.by_name(name)
+            vel = (velocities or {}).get(name)
+            if vel is not None and cfg.exposure_s > 0 and cfg.motion_samples > 1 and any(vel):
+                ts = np.linspace(-0.5, 0.5, cfg.motion_samples) * cfg.exposure_s
+                poses = [Pose2D(pose.x_m + vel[0] * t, pose.y_m + vel[1] * t, pose.theta_rad + vel[2] * t) for t in ts]
+            else:
+                poses = [pose]
+            pts = self.marker_points_px(robot, pose)
+            truth["patch_px"][name] = {k: v for k, v in pts.items() if k != "centre"}
+            truth["marker_px"][name] = pts["centre"]
+            roi = self._roi(robot, poses)
+            truth["visible"][name] = bool(
+                roi is not None
+                and all(0 <= u < self.width_px and 0 <= v < self.height_px for u, v in pts.values())
+            )
+            if roi is None:
+                continue
+            u0, v0, u1, v1 = roi
+            patch = self._clean_bg[v0:v1, u0:u1].copy()
+            self._paint_robot_roi(patch, roi, robot, poses)
+            img[v0:v1, u0:u1] = self._finish(patch, rng)
+        return Frame(image=img, capture_time_s=capture_time_s, index=index, truth=truth)
+
+    def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
+        """Paint into a ROI-sized float image (the clean background of that ROI), then blur."""
+        self._paint_robot(patch, roi, robot, poses)
+        if self.config.blur_sigma_px > 0:
+            cv2.GaussianBlur(patch, (0, 0), self.config.blur_sigma_px, dst=patch)
+
+
+# ------------------------------------------------------------------------ the camera
+TruthFn = Callable[[float], Mapping[str, Pose2D]]
+
+
+@dataclass
+class _Pending:
+    index: int
+    capture_time_s: float
+    poses: dict[str, Pose2D]  # reference point C (the truth the loop compares against)
+    marker_poses: dict[str, Pose2D]  # patch midpoints (what is painted)
+    velocities: dict[str, tuple[float, float, float]]
+
+
+class SoftwareCamera:
+    """A :class:`host.interfaces.Camera` that renders the simulated robots on a virtual clock.
+
+    ``truth_fn(t)`` returns the true pose of each robot's reference point C at time ``t``
+    (name → Pose2D, names as in the marker file). It is called once per captured frame with
+    capture times in ``(t_from, t_to]`` while the clock advances, so register the camera
+    after the plant and let ``truth_fn`` interpolate the plant's recent history if the plant
+    has already stepped past ``t``.
+    """
+
+    def __init__(
+        self,
+        config: SoftwareCameraConfig,
+        clock: VirtualClock,
+        truth_fn: TruthFn,
+        seed: int = 0,
+        start_s: float | None = None,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        self.truth_fn = truth_fn
+        self.seed = int(seed)
+        self.renderer = MarkerRenderer(config, seed)
+        self._t0 = clock.now_s() if start_s is None else float(start_s)
+        self._next_index = 0
+        self._pending: list[_Pending] = []
+        self._last_returned = -1
+        self._last_pose: dict[str, tuple[float, Pose2D]] = {}
+        self.frames_captured = 0
+        self.frames_dropped = 0  # lost in the "camera" (drop_probability)
+        self.frames_skipped = 0  # captured but superseded before the reader asked
+        self._closed = False
+        clock.on_advance(self._on_advance)
+
+    # -- clock hook ------------------------------------------------------------------
+    def capture_time(self, index: int) -> float:
+        return self._t0 + index / self.config.fps
+
+    def _on_advance(self, t_from: float, t_to: float) -> None:
+        if self._closed:
+            return
+        while self.capture_time(self._next_index) <= t_to + 1e-12:
+            k = self._next_index
+            self._next_index += 1
+            t = self.capture_time(k)
+            self.frames_captured += 1
+            truth = dict(self.truth_fn(t))
+            marker_poses, vels = {}, {}
+            for name, pose in truth.items():
+                robot = self.config.markers.by_name(name)
+                mp = _reference_to_marker(robot, pose)
+                marker_poses[name] = mp
+                prev = self._last_pose.get(name)
+                if prev is not None and t > prev[0]:
+                    dt = t - prev[0]
+                    dth = math.atan2(math.sin(mp.theta_rad - prev[1].theta_rad), math.cos(mp.theta_rad - prev[1].theta_rad))
+                    vels[name] = ((mp.x_m - prev[1].x_m) / dt, (mp.y_m - prev[1].y_m) / dt, dth / dt)
+                self._last_pose[name] = (t, mp)
+            rng = np.random.default_rng([self.seed, k, 0xD40])
+            if self.config.drop_probability > 0 and rng.random() < self.config.drop_probability:
+                self.frames_dropped += 1
+                continue
+            self._pending.append(_Pending(k, t, truth, marker_poses, vels))
+            # Keep the queue short: only frames not yet readable plus the newest readable one matter.
+            if len(self._pending) > 64:
+                self._pending = self._pending[-64:]
+
+    # -- Camera protocol -------------------------------------------------------------
+    def read(self, timeout_s: float = 1.0) -> Frame | None:
+        """The newest readable frame not yet returned, or None (a virtual clock cannot wait)."""
+        now = self.clock.now_s()
+        ready = [p for p in self._pending if p.capture_time_s + self.config.latency_s <= now + 1e-12]
+        if not ready:
+            return None
+        newest = ready[-1]
+        self.frames_skipped += len(ready) - 1
+        self._pending = [p for p in self._pending if p.index > newest.index]
+        self._last_returned = newest.index
+        frame = self.renderer.render(
+            newest.capture_time_s,
+            newest.marker_poses,
+            newest.index,
+            newest.velocities,
+            reference_poses=newest.poses,
+        )
+        return Frame(
+            image=frame.image,
+            capture_time_s=frame.capture_time_s,
+            index=frame.index,
+            arrival_time_s=newest.capture_time_s + self.config.latency_s,
+            truth=frame.truth,
+        )
+
+    def close(self) -> None:
+        self._closed = True
+        self._pending.clear()
+
+
+def _reference_to_marker(robot: RobotMarker, pose: Pose2D) -> Pose2D:
+    """Reference point C → patch midpoint (C = midpoint + offset along the heading)."""
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    return Pose2D(pose.x_m - robot.reference_offset_m * c, pose.y_m - robot.reference_offset_m * s, pose.theta_rad)
