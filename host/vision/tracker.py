@@ -1,0 +1,494 @@
+"""The colour-marker tracker: patch pixels, sub-pixel centroids, confidence, per robot.
+
+Per frame and robot:
+
+* **Tracking** (the fast path): predict each patch from the last accepted measurements
+  (constant velocity in the image), convert only a small window around the prediction to
+  HSV, threshold it, label its blobs and pick the pair that fits (size, spacing, closeness
+  to the prediction).
+* **Acquisition** (only when lost): the same on a subsampled full frame, pairing every
+  front-colour blob with every rear-colour blob at the expected spacing; the winner is then
+  measured at full resolution like a tracked marker.
+* **Sub-pixel centroid**: the thresholded blob only says *where* to look. The centroid is a
+  weighted mean where each pixel's weight is its fraction of patch colour, from projecting
+  its BGR value on the line between the local background colour and the patch colour. An
+  anti-aliased edge pixel half covered by the patch gets weight ≈ ½, which is what makes the
+  centroid sub-pixel accurate (a binary mask is only good to a few tenths of a pixel).
+* **Confidence**: from the patch areas and the patch spacing against what the geometry
+  predicts at that spot, and from the track state: a marker just (re-)acquired away from
+  where it was is reported with confidence below 0.5 (``TENTATIVE``) until it has been
+  seen consistently, so a look-alike object or a glitch never makes the pose jump.
+  Measurements with confidence below ``accept_confidence`` never update the track.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from host.vision.geometry import CameraModel
+from host.vision.marker import HsvBounds, RobotMarker
+
+log = logging.getLogger(__name__)
+
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    window_margin_px: float = 6.0  # window = predicted patches ± (radius + margin + motion)
+    coast_frames: int = 6  # frames a track survives without a measurement before LOST
+    coast_growth_px: float = 6.0  # window growth per missed frame
+    confirm_frames: int = 2  # consistent frames before a (re-)acquired track is trusted
+    tentative_confidence: float = 0.4  # cap while TENTATIVE (below the 0.5 "trust" line)
+    accept_confidence: float = 0.3  # below this a measurement does not update the track
+    area_tolerance: tuple[float, float] = (0.55, 1.6)  # area / expected: full confidence inside
+    area_limits: tuple[float, float] = (0.3, 2.5)  # zero confidence outside
+    spacing_tolerance: float = 0.08  # |spacing / expected - 1|: full confidence inside
+    spacing_limit: float = 0.3  # zero confidence beyond
+    subsample: int | None = None  # acquisition subsample factor; None: from the patch size
+    max_jump_px: float = 60.0  # a window search result this far from the prediction is suspect
+    velocity_smoothing: float = 0.6  # weight of the newest velocity sample
+
+
+class TrackStatus(enum.Enum):
+    LOST = "lost"
+    TENTATIVE = "tentative"
+    TRACKING = "tracking"
+
+
+@dataclass
+class PatchObservation:
+    uv_px: tuple[float, float]
+    area_px: float  # sum of patch-colour weights (≈ area in pixels)
+    expected_area_px: float | None
+
+
+@dataclass
+class TrackResult:
+    """What the tracker found for one robot in one frame (pixels)."""
+
+    robot: str
+    found: bool
+    confidence: float
+    status: TrackStatus
+    centre_px: tuple[float, float] | None = None  # patch midpoint (two-patch) or patch centre
+    front: PatchObservation | None = None
+    rear: PatchObservation | None = None
+    acquired: bool = False  # this frame used the full-frame acquisition
+
+
+@dataclass
+class _Track:
+    status: TrackStatus = TrackStatus.LOST
+    uv: list[tuple[float, float]] | None = None  # last accepted patch centres (front, rear)
+    vel: list[tuple[float, float]] | None = None  # px/s per patch
+    t_s: float | None = None
+    missed: int = 0
+    confirmed: int = 0
+
+
+def colour_mask(hsv: np.ndarray, bounds: HsvBounds) -> np.ndarray:
+    """Binary mask (uint8 0/255) of the pixels inside the HSV box (hue may wrap)."""
+    lo, hi = bounds.low, bounds.high
+    if not bounds.wraps:
+        return cv2.inRange(hsv, lo, hi)
+    a = cv2.inRange(hsv, (lo[0], lo[1], lo[2]), (179, hi[1], hi[2]))
+    b = cv2.inRange(hsv, (0, lo[1], lo[2]), (hi[0], hi[1], hi[2]))
+    return cv2.bitwise_or(a, b)
+
+
+def _blobs(mask: np.ndarray) -> list[tuple[int, int, int, int, int]]:
+    """Blobs of a binary mask as (x, y, w, h, area_px) tuples.
+
+    findContours is ~4x cheaper than connectedComponentsWithStats on small windows in
+    OpenCV 5 (whose labelling has a fixed ~18 µs cost), and this runs twice per frame.
+    """
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = []
+    for c in contours:
+        x, y, w, h = cv2.boundingRect(c)
+        if w * h >= 2:  # skip single-pixel noise
+            out.append((x, y, w, h, cv2.countNonZero(mask[y : y + h, x : x + w])))
+    return out
+
+
+def soft_centroid(
+    bgr: np.ndarray, blob: np.ndarray, x0: int, y0: int
+) -> tuple[float, float, float] | None:
+    """Sub-pixel centroid of a blob from each pixel's fraction of patch colour.
+
+    ``bgr`` is a small BGR crop around the blob (at least 4 px of margin), ``blob`` the
+    blob's binary mask in that crop, ``(x0, y0)`` the crop's origin in the frame.
+    Returns (u, v, area) or None if the colours do not separate.
+    """
+    support = cv2.dilate(blob, None, iterations=2)  # 5x5 square; 4x cheaper than an elliptic kernel
+    ring = cv2.bitwise_not(support)
+    # Mean, not median: a few floor pixels in the ring shift every weight by the same
+    # affine amount, which moves the centroid of a symmetric support by almost nothing,
+    # and cv2.mean is 10x cheaper than np.median here.
+    bm = cv2.mean(bgr, mask=ring)
+    pm = cv2.mean(bgr, mask=blob)
+    d0, d1, d2 = pm[0] - bm[0], pm[1] - bm[1], pm[2] - bm[2]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    if dd < 100.0 or bm == (0.0, 0.0, 0.0, 0.0):  # < 10 DN apart, or no ring: no usable contrast
+        return None
+    # 255 * (I - background) . d / |d|^2 as one affine transform; the 8-bit output
+    # saturates to 0..255, which is exactly the clip of the fraction to [0, 1].
+    s = 255.0 / dd
+    k = np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
+    frac = cv2.bitwise_and(cv2.transform(bgr, k), support)
+    m = cv2.moments(frac)
+    if m["m00"] <= 0.0:
+        return None
+    return x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"], m["m00"] / 255.0
+
+
+def _ramp_confidence(x: float, good: tuple[float, float], limit: tuple[float, float]) -> float:
+    """1 inside ``good``, falling linearly to 0 at ``limit`` (plain floats: this runs per blob)."""
+    if good[0] <= x <= good[1]:
+        return 1.0
+    if x < good[0]:
+        q = (x - limit[0]) / (good[0] - limit[0])
+    else:
+        q = (limit[1] - x) / (limit[1] - good[1])
+    return 0.0 if q < 0.0 else (1.0 if q > 1.0 else q)
+
+
+class ScaleMap:
+    """Metres per pixel on a plane at height z, on a coarse grid (for expected sizes)."""
+
+    def __init__(self, model: CameraModel | None, z_m: float, step_px: int = 32) -> None:
+        self.step = step_px
+        if model is None:
+            self.grid = None
+            return
+        w, h = model.width_px, model.height_px
+        us = np.arange(0, w + step_px, step_px, dtype=float)
+        vs = np.arange(0, h + step_px, step_px, dtype=float)
+        uu, vv = np.meshgrid(us, vs)
+        base = np.column_stack([uu.ravel(), vv.ravel()])
+        p0 = model.pixel_to_floor(base, z_m)
+        pu = model.pixel_to_floor(base + [1.0, 0.0], z_m)
+        pv = model.pixel_to_floor(base + [0.0, 1.0], z_m)
+        ju, jv = pu - p0, pv - p0
+        det = np.abs(ju[:, 0] * jv[:, 1] - ju[:, 1] * jv[:, 0])
+        self.grid = np.sqrt(det).reshape(uu.shape)
+        # nested lists: a Python-level lookup per blob must not pay numpy's scalar overhead
+        self._rows = [[(float(x) if math.isfinite(x) and x > 0 else None) for x in row] for row in self.grid]
+
+    def m_per_px(self, u: float, v: float) -> float | None:
+        if self.grid is None:
+            return None
+        rows = self._rows
+        i = min(max(int(v / self.step + 0.5), 0), len(rows) - 1)
+        j = min(max(int(u / self.step + 0.5), 0), len(rows[0]) - 1)
+        return rows[i][j]
+
+    @property
+    def smallest_m_per_px(self) -> float | None:
+        """The finest scale (largest patches) is not what we need: the coarsest (smallest patches)."""
+        if self.grid is None:
+            return None
+        g = self.grid[np.isfinite(self.grid)]
+        return float(g.max()) if g.size else None
+
+
+Point = tuple[float, float]
+# A candidate blob: (x, y, w, h, area_px, u_px, v_px, quality); x, y, w, h in mask pixels.
+Blob = tuple
+
+
+def _predict(uv: list[Point], vel: list[Point] | None, dt_s: float) -> list[Point]:
+    if vel is None or dt_s <= 0.0:
+        return list(uv)
+    return [(u + vu * dt_s, v + vv * dt_s) for (u, v), (vu, vv) in zip(uv, vel)]
+
+
+class MarkerTracker:
+    """Tracks one robot's marker (two patches, or one for a position-only target).
+
+    The per-frame path works on Python floats and tiny OpenCV calls: numpy's per-call
+    overhead on 2-element arrays (~5 µs) would dominate the ~0.1 ms budget.
+    """
+
+    def __init__(self, marker: RobotMarker, model: CameraModel | None, config: TrackerConfig | None = None) -> None:
+        self.marker = marker
+        self.config = config or TrackerConfig()
+        self.scale = ScaleMap(model, marker.height_m)
+        self.track = _Track()
+        self.bounds = [p.hsv for p in marker.patches]
+        self._two = marker.rear is not None
+        self._radii_m = [p.radius_m for p in marker.patches]
+        self._spacing_m = marker.spacing_m
+        coarse = self.scale.smallest_m_per_px
+        r_px = marker.front.radius_m / coarse if coarse and marker.front.radius_m > 0 else None
+        if self.config.subsample is not None:
+            self.subsample = max(1, int(self.config.subsample))
+        elif r_px is None:
+            self.subsample = 2
+        else:
+            # Keep the smallest patch >= ~1.6 px in radius after subsampling so it still shows.
+            self.subsample = int(min(max(math.floor(r_px / 1.6), 1), 4))
+
+    # -- expected sizes ----------------------------------------------------------------
+    def _expected_area(self, u: float, v: float, which: int) -> float | None:
+        mpp = self.scale.m_per_px(u, v)
+        r = self._radii_m[which]
+        if mpp is None or r <= 0:
+            return None
+        return math.pi * (r / mpp) ** 2
+
+    def _expected_spacing(self, u: float, v: float) -> float | None:
+        mpp = self.scale.m_per_px(u, v)
+        if mpp is None or not self._two:
+            return None
+        return self._spacing_m / mpp
+
+    def _radius_px(self, u: float, v: float) -> float:
+        mpp = self.scale.m_per_px(u, v)
+        if mpp is None or self.marker.front.radius_m <= 0:
+            return 8.0
+        return max(self._radii_m) / mpp
+
+    # -- public ------------------------------------------------------------------------
+    def reset(self) -> None:
+        self.track = _Track()
+
+    def update(self, image: np.ndarray, t_s: float) -> TrackResult:
+        tr = self.track
+        cfg = self.config
+        result: TrackResult | None = None
+        if tr.status is not TrackStatus.LOST and tr.uv is not None:
+            dt = t_s - tr.t_s if tr.t_s is not None else 0.0
+            pred = _predict(tr.uv, tr.vel, dt)
+            speed_px = 0.0
+            if tr.vel is not None and dt > 0:
+                speed_px = max(max(abs(a), abs(b)) for a, b in tr.vel) * dt
+            margin = cfg.window_margin_px + 0.5 * speed_px + tr.missed * cfg.coast_growth_px
+            result = self._measure_window(image, pred, margin)
+        acquired = False
+        if result is None or not result.found or result.confidence < cfg.accept_confidence:
+            result_acq = self._acquire(image)
+            if result_acq is not None and result_acq.found and (
+                result is None or not result.found or result_acq.confidence > result.confidence
+            ):
+                result, acquired = result_acq, True
+        if result is None:
+            result = TrackResult(self.marker.name, False, 0.0, tr.status)
+        result.acquired = acquired
+        self._update_state(result, t_s, acquired)
+        result.status = self.track.status
+        return result
+
+    # -- state -------------------------------------------------------------------------
+    def _update_state(self, res: TrackResult, t_s: float, acquired: bool) -> None:
+        tr, cfg = self.track, self.config
+        if not res.found or res.confidence < cfg.accept_confidence:
+            tr.missed += 1
+            if tr.status is not TrackStatus.LOST and tr.missed > cfg.coast_frames:
+                tr.status, tr.vel, tr.confirmed = TrackStatus.LOST, None, 0
+            if tr.status is TrackStatus.TENTATIVE and tr.missed > 1:
+                tr.status, tr.confirmed = TrackStatus.LOST, 0
+            return
+        uv = [o.uv_px for o in (res.front, res.rear) if o is not None]
+        dt = t_s - tr.t_s if tr.t_s is not None else 0.0
+        consistent = tr.uv is not None and tr.status is not TrackStatus.LOST and not acquired
+        if acquired and tr.uv is not None and tr.status is not TrackStatus.LOST:
+            # Acquisition re-found the marker: is it where the track predicted?
+            pred = _predict(tr.uv, tr.vel, dt)
+            err = max(max(abs(a[0] - b[0]), abs(a[1] - b[1])) for a, b in zip(uv, pred))
+            consistent = err < cfg.window_margin_px + tr.missed * cfg.coast_growth_px
+        if consistent and dt > 0 and len(tr.uv) == len(uv):
+            v_new = [((a[0] - b[0]) / dt, (a[1] - b[1]) / dt) for a, b in zip(uv, tr.uv)]
+            k = cfg.velocity_smoothing if tr.missed == 0 else 0.3
+            tr.vel = (
+                v_new
+                if tr.vel is None
+                else [(k * a[0] + (1 - k) * b[0], k * a[1] + (1 - k) * b[1]) for a, b in zip(v_new, tr.vel)]
+            )
+        elif not consistent:
+            tr.vel = None
+        tr.uv, tr.t_s, tr.missed = uv, t_s, 0
+        if consistent:
+            tr.confirmed += 1
+            if tr.status is TrackStatus.TENTATIVE and tr.confirmed >= cfg.confirm_frames:
+                tr.status = TrackStatus.TRACKING
+        else:
+            tr.status, tr.confirmed = TrackStatus.TENTATIVE, 1
+            if cfg.confirm_frames <= 1:
+                tr.status = TrackStatus.TRACKING
+        if tr.status is TrackStatus.TENTATIVE:
+            res.confidence = min(res.confidence, cfg.tentative_confidence)
+
+    # -- measurement -------------------------------------------------------------------
+    def _measure_window(self, image: np.ndarray, pred: list[Point], margin_px: float) -> TrackResult | None:
+        """Measure the patches in one small window around their predicted positions.
+
+        Every OpenCV call costs a few µs of fixed overhead when the code is cold (between
+        frames the rest of the loop runs), so the common case is kept to a handful of
+        calls: one HSV conversion, and per patch a mask inside its predicted box whose
+        pixel count and bounding box are checked; only when they do not look like one
+        disc (a look-alike in the box, occlusion) are the blobs separated with contours.
+        """
+        h, w = image.shape[:2]
+        rs = []
+        for i, (pu, pv) in enumerate(pred):
+            mpp = self.scale.m_per_px(pu, pv)
+            rs.append(self._radii_m[i] / mpp if mpp and self._radii_m[i] > 0 else 0.0)
+        half = max(rs) + margin_px + 4.0 if max(rs) > 0 else 12.0 + margin_px
+        us = [p[0] for p in pred]
+        vs = [p[1] for p in pred]
+        x0, y0 = max(0, int(min(us) - half)), max(0, int(min(vs) - half))
+        x1, y1 = min(w, int(max(us) + half) + 2), min(h, int(max(vs) + half) + 2)
+        if x1 - x0 < 3 or y1 - y0 < 3:
+            return None
+        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        obs: list[PatchObservation] = []
+        lo_g, hi_g = self.config.area_tolerance
+        for i, (pu, pv) in enumerate(pred):
+            r = rs[i]
+            exp = math.pi * r * r if r > 0 else None
+            hb = (r if r > 0 else 8.0) + margin_px + 4.0
+            # this patch's own box inside the window (keeps look-alikes near the other patch out)
+            bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
+            bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
+            if bx1 - bx0 < 3 or by1 - by0 < 3:
+                return None
+            mask = colour_mask(hsv[by0:by1, bx0:bx1], self.bounds[i])
+            ox, oy = x0 + bx0, y0 + by0
+            n = cv2.countNonZero(mask)
+            if n == 0:
+                return None
+            bb = cv2.boundingRect(mask)
+            if exp is not None and lo_g <= n / exp <= hi_g and max(bb[2], bb[3]) <= 2.0 * r + 4.0:
+                # the common case: one disc-sized blob in the box
+                bx, by, bw, bh, area = bb[0], bb[1], bb[2], bb[3], float(n)
+                u, v = ox + bx + (bw - 1) * 0.5, oy + by + (bh - 1) * 0.5
+            else:
+                blobs = self._plausible(_blobs(mask), ox, oy, 1, i)
+                if not blobs:
+                    return None
+                # nearest to the prediction, with a bonus for a plausible size (quality 0..1)
+                rr = r if r > 0 else 8.0
+                bx, by, bw, bh, area, u, v, _q = min(blobs, key=lambda b: math.hypot(b[5] - pu, b[6] - pv) - rr * b[7])
+            # sub-pixel centroid in the blob's box + a 4 px ring (clipped to the patch box)
+            mh, mw = mask.shape
+            cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
+            cx0, cx1 = max(0, bx - 4), min(mw, bx + bw + 4)
+            res = soft_centroid(
+                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1], mask[cy0:cy1, cx0:cx1], ox + cx0, oy + cy0
+            )
+            if res is not None:
+                u, v, area = res
+            obs.append(PatchObservation((u, v), area, exp))
+        return self._result(obs, pred)
+
+    def _result(self, obs: list[PatchObservation], pred: list[Point] | None) -> TrackResult:
+        """Confidence from the patch areas, the spacing and the jump from the prediction."""
+        cfg = self.config
+        conf = 1.0
+        lo_g, hi_g = cfg.area_tolerance
+        lo_l, hi_l = cfg.area_limits
+        for o in obs:
+            if o.expected_area_px:
+                conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, (lo_g, hi_g), (lo_l, hi_l)))
+        if len(obs) == 2:
+            (fu, fv), (ru, rv) = obs[0].uv_px, obs[1].uv_px
+            centre = (0.5 * (fu + ru), 0.5 * (fv + rv))
+            sp_exp = self._expected_spacing(*centre)
+            if sp_exp:
+                t = cfg.spacing_tolerance
+                ratio = math.hypot(fu - ru, fv - rv) / sp_exp
+                conf = min(conf, _ramp_confidence(ratio, (1 - t, 1 + t), (1 - cfg.spacing_limit, 1 + cfg.spacing_limit)))
+        else:
+            centre = obs[0].uv_px
+        if pred is not None:
+            pu = sum(p[0] for p in pred) / len(pred)
+            pv = sum(p[1] for p in pred) / len(pred)
+            if math.hypot(centre[0] - pu, centre[1] - pv) > cfg.max_jump_px:
+                conf = min(conf, cfg.tentative_confidence)
+        return TrackResult(self.marker.name, True, conf, self.track.status, centre, obs[0], obs[1] if len(obs) == 2 else None)
+
+    def _acquire(self, image: np.ndarray) -> TrackResult | None:
+        f = self.subsample
+        small = image if f == 1 else np.ascontiguousarray(image[f // 2 :: f, f // 2 :: f])
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        blobs = []
+        for i, b in enumerate(self.bounds):
+            blobs.append(self._plausible(_blobs(colour_mask(hsv, b)), 0, 0, f, i))
+        seed = self._choose_coarse(blobs)
+        if seed is None:
+            return None
+        return self._measure_window(image, seed, self.config.window_margin_px)
+
+    def _plausible(self, raw: list[tuple], x0: int, y0: int, f: int, which: int) -> list[Blob]:
+        """Blobs whose size fits the patch at their position, in full-resolution pixels."""
+        out: list[Blob] = []
+        lo_l, hi_l = self.config.area_limits
+        lo_g, hi_g = self.config.area_tolerance
+        # subsampled areas are coarse: widen the limits there
+        lo, hi = (lo_l * 0.5, hi_l * 1.6) if f > 1 else (lo_l, hi_l)
+        if len(raw) > 200:  # a noisy mask: keep the biggest blobs only
+            raw = sorted(raw, key=lambda b: b[4])[-200:]
+        a_scale = f * f
+        half = f // 2
+        for x, y, bw, bh, area in raw:
+            area_px = area * a_scale
+            u = (x + (bw - 1) * 0.5) * f + half + x0
+            v = (y + (bh - 1) * 0.5) * f + half + y0
+            exp = self._expected_area(u, v, which)
+            if exp is None:
+                if area_px >= 2 * a_scale:
+                    out.append((x, y, bw, bh, area_px, u, v, 1.0))
+                continue
+            ratio = area_px / exp
+            if lo <= ratio <= hi:
+                out.append((x, y, bw, bh, area_px, u, v, _ramp_confidence(ratio, (lo_g, hi_g), (lo, hi))))
+        return out
+
+    def _choose_coarse(self, blobs: list[list[Blob]]) -> list[Point] | None:
+        """The most plausible blob (single colour) or front/rear pair on the subsampled frame."""
+        cfg = self.config
+        fronts = blobs[0]
+        if not fronts:
+            return None
+        if not self._two:
+            best = max(fronts, key=lambda b: b[7] * 1e6 + b[4])  # plausible size first, then largest
+            return [(best[5], best[6])]
+        rears = blobs[1]
+        tol = cfg.spacing_limit + 0.25  # subsampled positions are coarse
+        st = cfg.spacing_tolerance
+        best_q, best_pair = -1.0, None
+        for fb in fronts:
+            for rb in rears:
+                sp_exp = self._expected_spacing(0.5 * (fb[5] + rb[5]), 0.5 * (fb[6] + rb[6]))
+                q = 0.25 * (fb[7] + rb[7])
+                if sp_exp:
+                    ratio = math.hypot(fb[5] - rb[5], fb[6] - rb[6]) / sp_exp
+                    if abs(ratio - 1.0) > tol:
+                        continue
+                    q += 0.5 * _ramp_confidence(ratio, (1 - st, 1 + st), (1 - tol, 1 + tol))
+                if q > best_q:
+                    best_q, best_pair = q, [(fb[5], fb[6]), (rb[5], rb[6])]
+        return best_pair
+
+    def _refine(self, image: np.ndarray, mask: np.ndarray, blob: Blob, origin: tuple[int, int], which: int) -> PatchObservation:
+        """Full-resolution sub-pixel centroid of a blob found in a window's colour mask."""
+        bx, by, bw, bh, area, u, v, _q = blob
+        x0, y0 = origin
+        lh, lw = mask.shape
+        pad = 4
+        # crop = blob bounding box + ring margin, in window coordinates (clipped to the window);
+        # another blob of the same colour within 4 px would be included: too close to tell apart
+        cy0, cy1 = max(0, by - pad), min(lh, by + bh + pad)
+        cx0, cx1 = max(0, bx - pad), min(lw, bx + bw + pad)
+        crop = image[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1]
+        res = soft_centroid(crop, mask[cy0:cy1, cx0:cx1], x0 + cx0, y0 + cy0)
+        if res is not None:
+            u, v, area = res
+        return PatchObservation((u, v), area, self._expected_area(u, v, which))
