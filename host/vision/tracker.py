@@ -46,13 +46,14 @@ class TrackerConfig:
     confirm_frames: int = 2  # consistent frames before a (re-)acquired track is trusted
     tentative_confidence: float = 0.4  # cap while TENTATIVE (below the 0.5 "trust" line)
     accept_confidence: float = 0.3  # below this a measurement does not update the track
-    area_tolerance: tuple[float, float] = (0.55, 1.6)  # area / expected: full confidence inside
-    area_limits: tuple[float, float] = (0.3, 2.5)  # zero confidence outside
+    area_tolerance: tuple[float, float] = (0.6, 1.45)  # area / expected: full confidence inside
+    area_limits: tuple[float, float] = (0.35, 2.0)  # zero confidence outside
     spacing_tolerance: float = 0.08  # |spacing / expected - 1|: full confidence inside
     spacing_limit: float = 0.3  # zero confidence beyond
     subsample: int | None = None  # acquisition subsample factor; None: from the patch size
     max_jump_px: float = 60.0  # a window search result this far from the prediction is suspect
     velocity_smoothing: float = 0.6  # weight of the newest velocity sample
+    acquire_candidates: int = 4  # coarse candidates measured at full resolution when acquiring
 
 
 class TrackStatus(enum.Enum):
@@ -66,6 +67,7 @@ class PatchObservation:
     uv_px: tuple[float, float]
     area_px: float  # sum of patch-colour weights (≈ area in pixels)
     expected_area_px: float | None
+    shape_quality: float = 1.0  # 1 for a round, disc-filled blob; lower for strips and fragments
 
 
 @dataclass
@@ -199,8 +201,33 @@ class ScaleMap:
 
 
 Point = tuple[float, float]
+_MIN_SIMD_WIDTH_PX = 64
 # A candidate blob: (x, y, w, h, area_px, u_px, v_px, quality); x, y, w, h in mask pixels.
 Blob = tuple
+
+
+def _disc_likeness(b: Blob) -> float:
+    """1 for a blob that fills its bounding box like a disc (pi/4) and is round, less otherwise."""
+    x, y, w, h, area = b[0], b[1], b[2], b[3], b[4]
+    if w <= 0 or h <= 0:
+        return 0.0
+    fill = area / (w * h) if area <= w * h else 1.0
+    aspect = min(w, h) / max(w, h)
+    return max(0.0, 1.0 - abs(fill - 0.785) * 3.0) * aspect
+
+
+def _shape_quality(w_px: int, h_px: int, count_px: int | None) -> float:
+    """Confidence that a blob with this bounding box (and pixel count) is a disc.
+
+    Aspect ratio tolerates the smear of fast motion (~0.6 at 1 m/s); the fill ratio of a
+    disc or ellipse is pi/4 of its box, a strip or a fragment fills much less.
+    """
+    if w_px <= 0 or h_px <= 0:
+        return 0.0
+    q = _ramp_confidence(min(w_px, h_px) / max(w_px, h_px), (0.6, 1.0), (0.3, 1.0))
+    if count_px is not None and w_px * h_px >= 16:  # fill is meaningless for tiny blobs
+        q = min(q, _ramp_confidence(count_px / (w_px * h_px), (0.6, 1.0), (0.4, 1.0)))
+    return q
 
 
 def _predict(uv: list[Point], vel: list[Point] | None, dt_s: float) -> list[Point]:
@@ -347,6 +374,11 @@ class MarkerTracker:
         x1, y1 = min(w, int(max(us) + half) + 2), min(h, int(max(vs) + half) + 2)
         if x1 - x0 < 3 or y1 - y0 < 3:
             return None
+        if x1 - x0 < _MIN_SIMD_WIDTH_PX and w >= _MIN_SIMD_WIDTH_PX:
+            # OpenCV's BGR->HSV takes a scalar path below 64 columns (3-4x slower than
+            # converting 64 columns with SIMD): widen narrow windows.
+            x0 = max(0, min(x0 - (_MIN_SIMD_WIDTH_PX - (x1 - x0)) // 2, w - _MIN_SIMD_WIDTH_PX))
+            x1 = x0 + _MIN_SIMD_WIDTH_PX
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
         obs: list[PatchObservation] = []
         lo_g, hi_g = self.config.area_tolerance
@@ -375,7 +407,9 @@ class MarkerTracker:
                     return None
                 # nearest to the prediction, with a bonus for a plausible size (quality 0..1)
                 rr = r if r > 0 else 8.0
-                bx, by, bw, bh, area, u, v, _q = min(blobs, key=lambda b: math.hypot(b[5] - pu, b[6] - pv) - rr * b[7])
+                bx, by, bw, bh, area, u, v, _q = min(
+                    blobs, key=lambda b: math.hypot(b[5] - pu, b[6] - pv) - rr * (b[7] + _disc_likeness(b))
+                )
             # sub-pixel centroid in the blob's box + a 4 px ring (clipped to the patch box)
             mh, mw = mask.shape
             cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
@@ -385,7 +419,7 @@ class MarkerTracker:
             )
             if res is not None:
                 u, v, area = res
-            obs.append(PatchObservation((u, v), area, exp))
+            obs.append(PatchObservation((u, v), area, exp, _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)))
         return self._result(obs, pred)
 
     def _result(self, obs: list[PatchObservation], pred: list[Point] | None) -> TrackResult:
@@ -395,6 +429,7 @@ class MarkerTracker:
         lo_g, hi_g = cfg.area_tolerance
         lo_l, hi_l = cfg.area_limits
         for o in obs:
+            conf = min(conf, o.shape_quality)
             if o.expected_area_px:
                 conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, (lo_g, hi_g), (lo_l, hi_l)))
         if len(obs) == 2:
@@ -421,10 +456,16 @@ class MarkerTracker:
         blobs = []
         for i, b in enumerate(self.bounds):
             blobs.append(self._plausible(_blobs(colour_mask(hsv, b)), 0, 0, f, i))
-        seed = self._choose_coarse(blobs)
-        if seed is None:
-            return None
-        return self._measure_window(image, seed, self.config.window_margin_px)
+        best: TrackResult | None = None
+        # Coarse positions cannot tell a patch from a look-alike next to it: measure the
+        # few best coarse candidates at full resolution and keep the most confident.
+        for seed in self._choose_coarse(blobs)[: self.config.acquire_candidates]:
+            res = self._measure_window(image, seed, self.config.window_margin_px)
+            if res is not None and res.found and (best is None or res.confidence > best.confidence):
+                best = res
+                if best.confidence >= 1.0:
+                    break
+        return best
 
     def _plausible(self, raw: list[tuple], x0: int, y0: int, f: int, which: int) -> list[Blob]:
         """Blobs whose size fits the patch at their position, in full-resolution pixels."""
@@ -451,19 +492,19 @@ class MarkerTracker:
                 out.append((x, y, bw, bh, area_px, u, v, _ramp_confidence(ratio, (lo_g, hi_g), (lo, hi))))
         return out
 
-    def _choose_coarse(self, blobs: list[list[Blob]]) -> list[Point] | None:
-        """The most plausible blob (single colour) or front/rear pair on the subsampled frame."""
+    def _choose_coarse(self, blobs: list[list[Blob]]) -> list[list[Point]]:
+        """Candidate blobs (single colour) or front/rear pairs on the subsampled frame, best first."""
         cfg = self.config
         fronts = blobs[0]
         if not fronts:
-            return None
+            return []
         if not self._two:
-            best = max(fronts, key=lambda b: b[7] * 1e6 + b[4])  # plausible size first, then largest
-            return [(best[5], best[6])]
+            ranked = sorted(fronts, key=lambda b: -(b[7] * 1e6 + b[4]))  # plausible size first, then largest
+            return [[(b[5], b[6])] for b in ranked]
         rears = blobs[1]
         tol = cfg.spacing_limit + 0.25  # subsampled positions are coarse
         st = cfg.spacing_tolerance
-        best_q, best_pair = -1.0, None
+        scored = []
         for fb in fronts:
             for rb in rears:
                 sp_exp = self._expected_spacing(0.5 * (fb[5] + rb[5]), 0.5 * (fb[6] + rb[6]))
@@ -473,9 +514,9 @@ class MarkerTracker:
                     if abs(ratio - 1.0) > tol:
                         continue
                     q += 0.5 * _ramp_confidence(ratio, (1 - st, 1 + st), (1 - tol, 1 + tol))
-                if q > best_q:
-                    best_q, best_pair = q, [(fb[5], fb[6]), (rb[5], rb[6])]
-        return best_pair
+                scored.append((q, [(fb[5], fb[6]), (rb[5], rb[6])]))
+        scored.sort(key=lambda p: -p[0])
+        return [p for _, p in scored]
 
     def _refine(self, image: np.ndarray, mask: np.ndarray, blob: Blob, origin: tuple[int, int], which: int) -> PatchObservation:
         """Full-resolution sub-pixel centroid of a blob found in a window's colour mask."""
