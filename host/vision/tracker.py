@@ -46,8 +46,8 @@ class TrackerConfig:
     confirm_frames: int = 2  # consistent frames before a (re-)acquired track is trusted
     tentative_confidence: float = 0.4  # cap while TENTATIVE (below the 0.5 "trust" line)
     accept_confidence: float = 0.3  # below this a measurement does not update the track
-    area_tolerance: tuple[float, float] = (0.6, 1.45)  # area / expected: full confidence inside
-    area_limits: tuple[float, float] = (0.35, 2.0)  # zero confidence outside
+    area_tolerance: tuple[float, float] = (0.75, 1.35)  # area / expected: full confidence inside
+    area_limits: tuple[float, float] = (0.5, 1.8)  # zero confidence outside
     spacing_tolerance: float = 0.08  # |spacing / expected - 1|: full confidence inside
     spacing_limit: float = 0.3  # zero confidence beyond
     subsample: int | None = None  # acquisition subsample factor; None: from the patch size
