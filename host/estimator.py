@@ -106,6 +106,8 @@ class LinearInputModel:
         return self._input @ (self._volts_gain * volts)
 
 
+_EYE7 = np.eye(7)
+_H = np.eye(3, 7)  # the camera measures x, y, θ
 MeasurementFn = Callable[[], list]  # () -> new PoseMeasurement objects, oldest first
 
 
@@ -149,10 +151,11 @@ class VisionEstimator:
         self.model.supply_v = volts
 
     # ----------------------------------------------------------- the filter
-    def _f(self, X: np.ndarray, duty: np.ndarray) -> np.ndarray:
+    def _f(self, X: np.ndarray, b_input: np.ndarray) -> np.ndarray:
+        """Ẋ for the input term b(duty) (computed once per input segment)."""
         th, v, w = X[2], X[3], X[4]
         c, s = math.cos(th), math.sin(th)
-        nu_dot = self.model.a_matrix @ X[3:5] + self.model.b_vector(duty) + X[5:7]
+        nu_dot = self.model.a_matrix @ X[3:5] + b_input + X[5:7]
         return np.array([v * c - self.d_m * s * w, v * s + self.d_m * c * w, w, nu_dot[0], nu_dot[1], 0.0, 0.0])
 
     def _jacobian(self, X: np.ndarray) -> np.ndarray:
@@ -173,15 +176,15 @@ class VisionEstimator:
         inputs = self._inputs
         i = max(0, _last_index_at_or_before(inputs, t0))
         while t < t1 - 1e-12:
-            duty = inputs[i][1]
+            b_input = self.model.b_vector(inputs[i][1])
             seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
             t_stop = min(t1, seg_end)
             while t < t_stop - 1e-12:
                 h = min(self.config.max_step_s, t_stop - t)
-                k1 = self._f(X, duty)
-                k2 = self._f(X + h * k1, duty)
+                k1 = self._f(X, b_input)
+                k2 = self._f(X + h * k1, b_input)
                 if P is not None:
-                    F = np.eye(7) + h * self._jacobian(X)
+                    F = _EYE7 + h * self._jacobian(X)
                     P = F @ P @ F.T + np.diag(self._q_diag) * h
                 X = X + 0.5 * h * (k1 + k2)
                 t += h
@@ -225,7 +228,7 @@ class VisionEstimator:
             return
         K = P[:, :3] @ np.linalg.inv(S)
         X = X + K @ innovation
-        P = (np.eye(7) - K[:, :3] @ np.eye(3, 7)) @ P
+        P = (_EYE7 - K @ _H) @ P
         self._anchor = (t_m, X, P)
         self._rejects = 0
         self._last_accept_s = t_m

@@ -92,7 +92,8 @@ class ControlLoop:
                  truth_fn: Callable[[float], Pose2D] | None = None,
                  capture_time_fn: Callable[[], float | None] | None = None,
                  rearm: Callable[[], bool] | None = None,
-                 accepted_in_a_row: Callable[[], int] | None = None) -> None:
+                 accepted_in_a_row: Callable[[], int] | None = None,
+                 arrival_wall_fn: Callable[[], float | None] | None = None) -> None:
         self.config = config
         self.clock = clock
         self.pacer = pacer
@@ -108,6 +109,8 @@ class ControlLoop:
         self.capture_time_fn = capture_time_fn
         self.rearm = rearm
         self.accepted_in_a_row = accepted_in_a_row
+        self.arrival_wall_fn = arrival_wall_fn  # perf_counter when the newest frame arrived
+        self._seen_valid = False
         self.rows: list[list[float]] = []
         self.host_ms: list[float] = []  # wall time from tick to command written
         self.tick_times: list[float] = []
@@ -172,10 +175,12 @@ class ControlLoop:
                 self.run_log.event(t, "re-armed")
             return False
         if not est.valid:
-            if self._hold_reason != "tracking lost":
+            reason = "tracking lost" if self._seen_valid else "waiting for the first pose"
+            if self._hold_reason != reason and self._seen_valid:
                 self.events["tracking_lost"] += 1
-            self._hold(t, "tracking lost")
+            self._hold(t, reason)
             return False
+        self._seen_valid = True
         if abs(est.nu[0]) > cfg.max_speed_m_s:
             self.events["speed_limit"] += 1
             self._hold(t, f"speed {est.nu[0]:.2f} m/s over the {cfg.max_speed_m_s:.2f} m/s limit")
@@ -218,7 +223,10 @@ class ControlLoop:
             k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
         self.link.send_duty(duty)
         self.estimator.command_sent(t, np.array([duty.right, duty.left]))
-        self.host_ms.append((time.perf_counter() - wall_start) * 1e3)
+        # host latency: from the frame's arrival (or the tick) to the command written
+        arrival = self.arrival_wall_fn() if self.arrival_wall_fn else None
+        start = arrival if arrival is not None and arrival >= wall_start - 1.0 else wall_start
+        self.host_ms.append((time.perf_counter() - start) * 1e3)
         self.tick_times.append(t)
         capture = self.capture_time_fn() if self.capture_time_fn else None
         latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan

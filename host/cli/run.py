@@ -57,19 +57,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_sim(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from host.actuation import Actuation
-    from host.clock import VirtualClock
+    from host.cli.compose import compose_sim
     from host.control import load_gains, make_controller
-    from host.estimator import StateFeedbackEstimator
-    from host.loop import ControlLoop, FixedRatePacer, LoopConfig
+    from host.loop import ControlLoop, LoopConfig
     from host.model import load_profile
     from host.runlog import RunLog, default_run_dir
     from host.scenario import load_scenario
     from host.trajectory import Trajectory, scaled_to_arena
-    from sim.direct_drive import DirectDrive
-    from sim.world import SimWorld, WorldConfig
 
     scenario = load_scenario(args.scenario)
     controller_name = args.controller or scenario.controller
@@ -78,8 +73,6 @@ def _run_sim(args: argparse.Namespace) -> int:
     duration = args.duration or scenario.duration_s
     if duration <= 0 or period <= 0:
         raise CliError("--duration and --period must be positive")
-    if feedback == "vision":
-        raise CliError("--feedback vision needs the vision part, which this version lacks: use --feedback state")
     profile = load_profile(scenario.robot)
     gains = load_gains(args.gains or scenario.gains)
     traj_cfg = scenario.trajectory
@@ -88,40 +81,43 @@ def _run_sim(args: argparse.Namespace) -> int:
                                    scenario.arena.margin_m + 0.05)
     trajectory = Trajectory(traj_cfg)
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
-
-    clock = VirtualClock()
-    world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=args.seed)
-    drive = DirectDrive()
-    world = SimWorld(profile, world_cfg, clock, drive)
-    estimator = StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m)
+    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed)
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
                 "period_s": period, "duration_s": duration, "seed": args.seed, "robot": profile,
-                "gains": gains, "trajectory": traj_cfg, "world": world_cfg,
-                "link": "ideal in-process drive"}
+                "gains": gains, "trajectory": traj_cfg, **ends.described}
     run_log = RunLog(folder, resolved)
     if not trajectory.feasible:
         msg = ("the paper's reference theta_d = t violates the no-side-slip constraint "
                f"(A qdot_d = 2 - d = {2 - profile.geometry.com_offset_m:.2f} m/s != 0): heading cannot be tracked")
         log.warning(msg)
         run_log.event(0.0, "warning: " + msg)
-    drive.connect()
-    drive.arm()
-    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena), clock,
-                       FixedRatePacer(clock, period), estimator,
+    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena,
+                                  latency_budget_ms=scenario.sim.get("latency_budget_ms")),
+                       ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(controller_name, profile.geometry, gains, period),
-                       Actuation(profile.actuator), drive, trajectory, profile.geometry, run_log,
-                       truth_fn=world.plant.pose_at)
-    summary = loop.run()
+                       Actuation(profile.actuator), ends.link, trajectory, profile.geometry, run_log,
+                       truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
+                       rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
+                       arrival_wall_fn=ends.arrival_wall_fn)
+    try:
+        summary = loop.run()
+    finally:
+        ends.close()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
-               "period_s": period, **summary, "run_dir": str(folder)}
+               "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     run_log.close(summary)
+    _print_summary(args, summary, folder)
+    return 0
+
+
+def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
     if args.json:
         print(json.dumps(summary))
-    else:
-        print(f"run folder: {folder}")
-        for key in ("rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
-                    "saturated_fraction", "realtime_factor", "stop_reason"):
-            print(f"  {key}: {summary.get(key)}")
-    return 0
+        return
+    print(f"run folder: {folder}")
+    for key in ("rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
+                "saturated_fraction", "latency_ms_p99", "frames_dropped", "realtime_factor", "stop_reason"):
+        if key in summary:
+            print(f"  {key}: {summary[key]}")

@@ -3,7 +3,7 @@ description: "The bench robot on a 0.4 m radius circle at 0.2 m/s on a 2 m x 1.5
 robot: bench
 gains: bench
 controller: tde-asmc
-feedback: state
+feedback: vision
 control_period_s: 0.0333333333333
 duration_s: 30.0
 settle_s: 8.0
@@ -18,4 +18,4 @@ arena:
 sim:
   start_pose: [0.3, -0.1, 1.5708]
   disturbance: none
-  plant_step_s: 0.002
+  plant_step_s: 0.005

@@ -1,0 +1,112 @@
+"""Composition: the two ends of the loop (sim or bench) behind the same seams.
+
+The runtime (``host``) never imports ``sim``; this module — part of the CLI — does, and
+is the one place where a software camera, a simulated firmware or a plant is wired in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from host.control import GainSet
+from host.estimator import EstimatorConfig, LinearInputModel, StateFeedbackEstimator, VisionEstimator
+from host.interfaces import Clock, Link, Pose2D
+from host.loop import Estimator, FixedRatePacer, Pacer
+from host.model import RobotProfile
+from host.scenario import Scenario
+
+
+@dataclass
+class LoopEnds:
+    """Everything the loop needs that differs between the bench and the sim."""
+
+    clock: Clock
+    pacer: Pacer
+    estimator: Estimator
+    link: Link
+    truth_fn: Callable[[float], Pose2D] | None = None
+    capture_time_fn: Callable[[], float | None] | None = None
+    accepted_in_a_row: Callable[[], int] | None = None
+    arrival_wall_fn: Callable[[], float | None] | None = None
+    rearm: Callable[[], bool] | None = None
+    described: dict[str, Any] = field(default_factory=dict)  # for config.yaml
+    summary_extras: Callable[[], dict[str, Any]] = lambda: {}
+    closers: list[Callable[[], None]] = field(default_factory=list)
+
+    def close(self) -> None:
+        for fn in reversed(self.closers):
+            fn()
+
+
+def nominal_inertia_nu(gains: GainSet, d_m: float) -> np.ndarray:
+    m = gains.tde.nominal_inertia
+    return np.diag([m[0], m[2] + m[0] * d_m**2])
+
+
+def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
+    known = {f.name for f in dataclasses.fields(EstimatorConfig)}
+    overrides = {k: v for k, v in scenario.sim.get("estimator", {}).items() if k in known}
+    return EstimatorConfig(**overrides)
+
+
+def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,
+                feedback: str, seed: int) -> LoopEnds:
+    from host.clock import VirtualClock
+    from sim.direct_drive import DirectDrive
+    from sim.world import SimWorld, WorldConfig
+
+    clock = VirtualClock()
+    world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=seed)
+    drive = DirectDrive()
+    world = SimWorld(profile, world_cfg, clock, drive)
+    drive.connect()
+    drive.arm()  # the simulated robot hurts no one: armed without a prompt
+    described: dict[str, Any] = {"world": world_cfg, "link": "ideal in-process drive"}
+    ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
+                    StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), drive,
+                    truth_fn=world.plant.pose_at, described=described)
+    if feedback == "vision":
+        _add_software_camera(ends, scenario, profile, gains, clock, world, seed)
+    return ends
+
+
+def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
+                         clock, world, seed: int) -> None:
+    from host.vision.localiser import Localiser
+    from host.vision_feed import VisionFeed
+    from sim.camera import SoftwareCamera, load_software_camera_config
+
+    cam_path = scenario.sim.get("camera")
+    cam_cfg = load_software_camera_config(Path(cam_path) if cam_path else None)
+    robot = cam_cfg.markers.robots[0].name
+    camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed)
+    localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
+    feed = VisionFeed(camera, localiser.measure, robot)
+    est_cfg = estimator_config(scenario, cam_cfg.fps)
+    model = LinearInputModel(profile.actuator, profile.geometry,
+                             nominal_inertia_nu(gains, profile.geometry.com_offset_m))
+    estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
+    ends.estimator = estimator
+    ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
+    ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
+    ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
+    ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
+                                "noise_sigma_dn": cam_cfg.noise_sigma_dn, "jpeg_quality": cam_cfg.jpeg_quality,
+                                "drop_probability": cam_cfg.drop_probability,
+                                "distractors": len(cam_cfg.distractors)}
+    ends.described["estimator"] = est_cfg
+
+    def extras() -> dict[str, Any]:
+        st = feed.stats
+        proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
+        return {"frames": st.frames, "frames_dropped": st.dropped + camera.frames_dropped,
+                "frames_not_found": st.not_found, "vision_ms_p50": float(np.percentile(proc, 50)),
+                "vision_ms_p99": float(np.percentile(proc, 99)), "estimator": dict(estimator.stats)}
+
+    ends.summary_extras = extras
+    ends.closers.append(camera.close)
