@@ -242,7 +242,9 @@ class VisionEstimator:
         if self._anchor is None:
             return StateEstimate(t_s, np.zeros(3), np.zeros(2), np.zeros(3), np.zeros(3), valid=False)
         t_a, X, _ = self._anchor
-        X, _ = self._propagate(t_a, X, None, t_s + self.config.command_delay_s)
+        # never extrapolate further than max_age past the last fusion: beyond it the pose is unknown
+        horizon = min(t_s + self.config.command_delay_s, t_a + self.config.max_age_s)
+        X, _ = self._propagate(t_a, X, None, horizon)
         q, nu = X[:3].copy(), X[3:5].copy()
         q_dot = velocity_map(q[2], self.d_m) @ nu
         if self._prev_out is None or t_s <= self._prev_out[0]:

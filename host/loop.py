@@ -111,6 +111,8 @@ class ControlLoop:
         self.accepted_in_a_row = accepted_in_a_row
         self.arrival_wall_fn = arrival_wall_fn  # perf_counter when the newest frame arrived
         self._seen_valid = False
+        self._ref_t = 0.0  # reference time: advances only while the robot is driven
+        self._last_t: float | None = None
         self.rows: list[list[float]] = []
         self.host_ms: list[float] = []  # wall time from tick to command written
         self.tick_times: list[float] = []
@@ -199,7 +201,6 @@ class ControlLoop:
         wall_start = time.perf_counter()
         cfg = self.config
         est = self.estimator.estimate(t)
-        ref = self.trajectory.sample(t)
         telemetry = self.link.latest_telemetry()
         if telemetry is not None:
             self.actuation.set_supply_voltage(telemetry.battery_v)
@@ -212,6 +213,11 @@ class ControlLoop:
         s, k_hat = list(_NAN3), list(_NAN3)
         saturated = False
         moving = self._may_move(t, est, telemetry)
+        # the reference waits while motion is held, so the robot resumes where it stopped
+        if moving and self._last_t is not None:
+            self._ref_t += t - self._last_t
+        self._last_t = t
+        ref = self.trajectory.sample(self._ref_t)
         if moving:
             out = self.controller.step(ControlInput(t, est.q, est.nu, est.q_dot, est.q_ddot_prev, ref))
             act = self.actuation.command(out, wheel_speeds(est.nu, self.geometry))

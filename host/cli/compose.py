@@ -55,10 +55,13 @@ def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
 
 
 def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,
-                feedback: str, seed: int) -> LoopEnds:
+                feedback: str, seed: int, fault_specs: list[str] | None = None) -> LoopEnds:
     from host.clock import VirtualClock
     from sim.direct_drive import DirectDrive
+    from sim.faults import FaultSchedule
     from sim.world import SimWorld, WorldConfig
+
+    faults = FaultSchedule.parse(list(scenario.sim.get("faults", [])) + list(fault_specs or []))
 
     clock = VirtualClock()
     world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=seed)
@@ -66,25 +69,33 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
     world = SimWorld(profile, world_cfg, clock, drive)
     drive.connect()
     drive.arm()  # the simulated robot hurts no one: armed without a prompt
-    described: dict[str, Any] = {"world": world_cfg, "link": "ideal in-process drive"}
+    described: dict[str, Any] = {"world": world_cfg, "link": "ideal in-process drive",
+                                 "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}
     ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
                     StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), drive,
                     truth_fn=world.plant.pose_at, described=described)
     if feedback == "vision":
-        _add_software_camera(ends, scenario, profile, gains, clock, world, seed)
+        _add_software_camera(ends, scenario, profile, gains, clock, world, seed, faults)
+    elif faults.windows.get("camera_dropout") or faults.windows.get("occlusion"):
+        from host.cli import CliError
+
+        raise CliError("camera faults need --feedback vision")
     return ends
 
 
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
-                         clock, world, seed: int) -> None:
+                         clock, world, seed: int, faults) -> None:
     from host.vision.localiser import Localiser
     from host.vision_feed import VisionFeed
     from sim.camera import SoftwareCamera, load_software_camera_config
+    from sim.faults import FaultyCamera
 
     cam_path = scenario.sim.get("camera")
     cam_cfg = load_software_camera_config(Path(cam_path) if cam_path else None)
     robot = cam_cfg.markers.robots[0].name
     camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed)
+    if faults:
+        camera = FaultyCamera(camera, faults)
     localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
     feed = VisionFeed(camera, localiser.measure, robot)
     est_cfg = estimator_config(scenario, cam_cfg.fps)
@@ -104,7 +115,8 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     def extras() -> dict[str, Any]:
         st = feed.stats
         proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
-        return {"frames": st.frames, "frames_dropped": st.dropped + camera.frames_dropped,
+        lost_in_camera = getattr(camera, "frames_dropped", 0) + getattr(camera, "frames_withheld", 0)
+        return {"frames": st.frames, "frames_dropped": st.dropped + lost_in_camera,
                 "frames_not_found": st.not_found, "vision_ms_p50": float(np.percentile(proc, 50)),
                 "vision_ms_p99": float(np.percentile(proc, 99)), "estimator": dict(estimator.stats)}
 

@@ -34,6 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm without asking (bench)")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
+                   help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
     return p
 
 
@@ -81,7 +83,7 @@ def _run_sim(args: argparse.Namespace) -> int:
                                    scenario.arena.margin_m + 0.05)
     trajectory = Trajectory(traj_cfg)
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
-    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed)
+    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault)
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,

@@ -4,15 +4,15 @@
 source: "tuned for 30 Hz vision feedback, docs/controller.md"
 tde:
   nominal_inertia: [0.4, 0.4, 0.0015]
-  k_p: [1.0, 1.0, 1.0]
-  k_d: [3.0, 3.0, 3.0]
+  k_p: [6.0, 6.0, 6.0]
+  k_d: [6.0, 6.0, 6.0]
   adapt_rate: [2.0, 2.0, 2.0]
   adapt_offset: [0.5, 0.5, 0.5]
   band: 0.02
   gain_min: 0.005
   gain_max: 0.3
   initial_gain: [0.0, 0.0, 0.0]
-  switching_gain: [0.3, 0.3, 0.3]
+  switching_gain: [0.25, 0.25, 0.25]
   boundary_layer: 0.0
   integral_limit: 0.2
 kinematic:
