@@ -105,6 +105,22 @@ def load_profile(name_or_path: str) -> RobotProfile:
     return from_mapping(RobotProfile, load_yaml(path), str(path))
 
 
+def load_motor_fit(path: str, actuator: Actuator) -> Actuator:
+    """``actuator`` with its motor replaced by a fitted one (``host calibrate motor -o FILE``)."""
+    from pathlib import Path
+
+    data = load_yaml(Path(path))
+    if data.get("kind") != "motor_fit" or data.get("format_version") != 1:
+        raise ConfigError(f"'{path}' is not a motor file (kind motor_fit, format_version 1): "
+                          "make one with 'host calibrate motor'")
+    if actuator.kind != "dc_motor":
+        raise ConfigError(f"'{path}' is for a DC-motor robot, but this robot's actuator is '{actuator.kind}'")
+    motor = from_mapping(DcMotor, data.get("motor", {}), f"{path}: motor")
+    import dataclasses
+
+    return dataclasses.replace(actuator, motor=motor)
+
+
 # ---------------------------------------------------------------- kinematics
 def velocity_map(theta_rad: float, d_m: float) -> np.ndarray:
     """S(q): q̇ = S ν. A(q) S(q) = 0 (the constraint)."""

@@ -17,7 +17,7 @@ from host.control import GainSet
 from host.estimator import EstimatorConfig, LinearInputModel, StateFeedbackEstimator, VisionEstimator
 from host.interfaces import Clock, Link, Pose2D
 from host.loop import Estimator, FixedRatePacer, Pacer
-from host.model import RobotProfile
+from host.model import Actuator, RobotProfile
 from host.scenario import Scenario
 
 
@@ -37,6 +37,8 @@ class LoopEnds:
     described: dict[str, Any] = field(default_factory=dict)  # for config.yaml
     summary_extras: Callable[[], dict[str, Any]] = lambda: {}
     closers: list[Callable[[], None]] = field(default_factory=list)
+    feed: Any = None  # the VisionFeed, when poses come from a camera
+    world: Any = None  # the sim world (plant), in the sim
 
     def close(self) -> None:
         for fn in reversed(self.closers):
@@ -55,7 +57,10 @@ def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
 
 
 def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,
-                feedback: str, seed: int, fault_specs: list[str] | None = None) -> LoopEnds:
+                feedback: str, seed: int, fault_specs: list[str] | None = None,
+                host_actuator: Actuator | None = None) -> LoopEnds:
+    """The sim's ends. ``host_actuator`` is the host's drive model (a fitted motor file);
+    the plant always runs the profile's true one."""
     from host.clock import VirtualClock
     from sim.direct_drive import DirectDrive
     from sim.faults import FaultSchedule
@@ -73,9 +78,10 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
                                  "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}
     ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
                     StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), drive,
-                    truth_fn=world.plant.pose_at, described=described)
+                    truth_fn=world.plant.pose_at, described=described, world=world)
     if feedback == "vision":
-        _add_software_camera(ends, scenario, profile, gains, clock, world, seed, faults)
+        _add_software_camera(ends, scenario, profile, gains, clock, world, seed, faults,
+                             host_actuator or profile.actuator)
     elif faults.windows.get("camera_dropout") or faults.windows.get("occlusion"):
         from host.cli import CliError
 
@@ -84,7 +90,7 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
 
 
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
-                         clock, world, seed: int, faults) -> None:
+                         clock, world, seed: int, faults, host_actuator: Actuator) -> None:
     from host.vision.localiser import Localiser
     from host.vision_feed import VisionFeed
     from sim.camera import SoftwareCamera, load_software_camera_config
@@ -99,10 +105,11 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
     feed = VisionFeed(camera, localiser.measure, robot)
     est_cfg = estimator_config(scenario, cam_cfg.fps)
-    model = LinearInputModel(profile.actuator, profile.geometry,
+    model = LinearInputModel(host_actuator, profile.geometry,
                              nominal_inertia_nu(gains, profile.geometry.com_offset_m))
     estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
     ends.estimator = estimator
+    ends.feed = feed
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
     ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s

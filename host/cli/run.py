@@ -28,6 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
     p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
+    p.add_argument("--motor", help="fitted motor file for torque→PWM (host calibrate motor); default: the profile's")
     p.add_argument("--duration", type=float, help="seconds to run (default: the scenario's)")
     p.add_argument("--period", type=float, help="control period in seconds (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
@@ -63,7 +64,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     from host.cli.compose import compose_sim
     from host.control import load_gains, make_controller
     from host.loop import ControlLoop, LoopConfig
-    from host.model import load_profile
+    from host.model import load_motor_fit, load_profile
     from host.runlog import RunLog, default_run_dir
     from host.scenario import load_scenario
     from host.trajectory import Trajectory, scaled_to_arena
@@ -83,12 +84,15 @@ def _run_sim(args: argparse.Namespace) -> int:
                                    scenario.arena.margin_m + 0.05)
     trajectory = Trajectory(traj_cfg)
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
-    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault)
+    # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
+    host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
+    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator)
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
                 "period_s": period, "duration_s": duration, "seed": args.seed, "robot": profile,
-                "gains": gains, "trajectory": traj_cfg, **ends.described}
+                "gains": gains, "trajectory": traj_cfg,
+                "host_motor": args.motor or "profile", **ends.described}
     run_log = RunLog(folder, resolved)
     if not trajectory.feasible:
         msg = ("the paper's reference theta_d = t violates the no-side-slip constraint "
@@ -99,7 +103,7 @@ def _run_sim(args: argparse.Namespace) -> int:
                                   latency_budget_ms=scenario.sim.get("latency_budget_ms")),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(controller_name, profile.geometry, gains, period),
-                       Actuation(profile.actuator), ends.link, trajectory, profile.geometry, run_log,
+                       Actuation(host_actuator), ends.link, trajectory, profile.geometry, run_log,
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn)
