@@ -65,7 +65,7 @@ class EstimatorConfig:
     bias_walk_m_s3: float = 0.5  # random walk of the lumped acceleration (disturbance) on v
     bias_walk_rad_s3: float = 2.0  # … on ω
     command_delay_s: float = 0.004  # command written → motors respond (host + link + firmware)
-    max_step_s: float = 0.005  # integration step of the prediction
+    max_step_s: float = 0.01  # integration step of the prediction (the drive settles in ~75 ms)
     gate_sigma: float = 6.0  # reject a measurement further than this from the prediction
     reacquire_after_rejects: int = 5  # that many rejects in a row → restart from the measurement
     max_age_s: float = 0.25  # no accepted measurement for this long → the estimate is invalid
