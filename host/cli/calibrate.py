@@ -1,15 +1,242 @@
-"""`host calibrate` (placeholder until the vision issue lands)."""
+"""``host calibrate intrinsics|floor|colour``: produce the files the runtime reads.
+
+Walkthrough: docs/calibration.md. With ``--json`` each prints its summary as the last
+stdout line.
+"""
 
 from __future__ import annotations
 
 import argparse
+import glob
+import json
+import math
+from pathlib import Path
+
+
+def _add_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line (last line of stdout)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    return sub.add_parser("calibrate", help="not available yet")
+    p = sub.add_parser("calibrate", help="camera intrinsics, floor pose and marker colours (docs/calibration.md)")
+    kinds = p.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+
+    i = kinds.add_parser("intrinsics", help="camera matrix and distortion from checkerboard views")
+    i.add_argument("images", nargs="*", metavar="IMAGES", help="board images (globs are expanded)")
+    i.add_argument("--board", required=True, metavar="COLSxROWS", help="INNER corners, e.g. 9x6 for a 10x7-square board")
+    i.add_argument("--square", required=True, type=float, metavar="METRES", help="square size in metres")
+    i.add_argument("-o", "--output", default="camera.yaml", help="ROS camera_info YAML to write (default camera.yaml)")
+    i.add_argument("--camera", metavar="SPEC", help="collect views live from this camera instead of IMAGES")
+    i.add_argument("--views", type=int, default=15, help="views to collect with --camera (default 15)")
+    i.add_argument("--save-views", metavar="DIR", help="with --camera: also save the collected views here")
+    _add_json(i)
+
+    f = kinds.add_parser("floor", help="the floor's pose from a board lying on it or from measured floor points")
+    f.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the board flat on the table")
+    f.add_argument("--calibration", required=True, metavar="CAMERA_YAML", help="intrinsics from 'host calibrate intrinsics'")
+    f.add_argument("--board", metavar="COLSxROWS", help="inner corners of the board on the floor")
+    f.add_argument("--square", type=float, metavar="METRES", help="square size in metres")
+    f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
+    f.add_argument("--board-thickness", type=float, default=0.0, metavar="METRES", help="board thickness (default 0)")
+    f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
+    f.add_argument("-o", "--output", default="floor.yaml", help="floor pose YAML to write (default floor.yaml)")
+    _add_json(f)
+
+    c = kinds.add_parser("colour", help="HSV bounds of the marker patches")
+    c.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the marker (or use --camera)")
+    c.add_argument("--camera", metavar="SPEC", help="grab the frame live, exposure and white balance locked")
+    c.add_argument("--markers", required=True, metavar="MARKER_YAML", help="marker file to update (geometry + bounds)")
+    c.add_argument("--robot", default=None, help="robot name in the marker file (default: the first)")
+    c.add_argument("--front", metavar="X,Y,W,H", help="pixel region inside the front patch")
+    c.add_argument("--rear", metavar="X,Y,W,H", help="pixel region inside the rear patch")
+    c.add_argument("--at", metavar="X,Y,THETA", help="instead of regions: the marker's known floor pose (m, m, rad)")
+    c.add_argument("--calibration", metavar="CAMERA_YAML", help="intrinsics (needed with --at)")
+    c.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (needed with --at)")
+    c.add_argument("-o", "--output", help="marker file to write (default: overwrite --markers)")
+    _add_json(c)
+    return p
 
 
 def run(args: argparse.Namespace) -> int:
+    return {"intrinsics": _intrinsics, "floor": _floor, "colour": _colour}[args.kind](args)
+
+
+def _emit(args: argparse.Namespace, summary: dict, lines: list[str]) -> None:
+    for line in lines:
+        print(line)
+    if args.json:
+        print(json.dumps(summary))
+
+
+def _expand(patterns: list[str]) -> list[Path]:
     from host.cli import CliError
 
-    raise CliError("'host calibrate' is not implemented in this version")
+    out: list[Path] = []
+    for pat in patterns:
+        if any(ch in pat for ch in "*?["):
+            hits = sorted(glob.glob(pat))
+            if not hits:
+                raise CliError(f"no files match '{pat}'")
+            out += [Path(h) for h in hits]
+        else:
+            out.append(Path(pat))
+    return out
+
+
+def _intrinsics(args: argparse.Namespace) -> int:
+    import cv2
+
+    from calibration.intrinsics import BoardSpec, calibrate, collect_views, read_gray
+    from host.cli import CliError
+
+    board = BoardSpec.parse(args.board, args.square)
+    if args.camera:
+        from host.vision.sources import open_camera
+
+        cam = open_camera(args.camera)
+        try:
+            views = collect_views(cam, board, args.views)
+        finally:
+            cam.close()
+        if args.save_views:
+            d = Path(args.save_views)
+            d.mkdir(parents=True, exist_ok=True)
+            for name, img in views:
+                cv2.imwrite(str(d / f"{name}.png"), img)
+    else:
+        if not args.images:
+            raise CliError("give board IMAGES... (e.g. 'calib/*.png') or --camera SPEC to collect views live")
+        views = [(str(p), read_gray(p)) for p in _expand(args.images)]
+    result = calibrate(views, board)
+    out = Path(args.output)
+    result.intrinsics.save(
+        out,
+        comment=f"board {board.cols}x{board.rows} inner corners, square {board.square_m} m, "
+        f"{len(result.views_used)} views, RMS {result.rms_px:.4f} px",
+    )
+    k = result.intrinsics.camera_matrix
+    lines = [
+        f"RMS reprojection error {result.rms_px:.4f} px over {len(result.views_used)} views "
+        f"({len(result.views_without_board)} without the board)",
+        f"fx {k[0, 0]:.2f}  fy {k[1, 1]:.2f}  cx {k[0, 2]:.2f}  cy {k[1, 2]:.2f} px; "
+        f"distortion {', '.join(f'{v:.5f}' for v in result.intrinsics.distortion)}",
+        f"worst view {max(result.per_view_rms_px.values()):.3f} px; corner coverage {result.coverage:.0%}",
+    ] + [f"warning: {w}" for w in result.warnings] + [f"wrote {out}"]
+    summary = result.summary()
+    summary["output"] = str(out)
+    _emit(args, summary, lines)
+    return 0
+
+
+def _pair(text: str, what: str, n: int = 2) -> tuple[float, ...]:
+    from host.cli import CliError
+
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise CliError(f"{what} '{text}' must be {n} comma-separated numbers")
+    return vals
+
+
+def _floor(args: argparse.Namespace) -> int:
+    from calibration.floor import floor_from_board, floor_from_points
+    from calibration.intrinsics import BoardSpec
+    from host.cli import CliError
+    from host.vision.geometry import CameraIntrinsics
+    from host.vision.sources import read_image
+
+    intr = CameraIntrinsics.load(Path(args.calibration))
+    if args.points:
+        result = floor_from_points(intr, Path(args.points))
+    else:
+        if not args.image or not args.board or args.square is None:
+            raise CliError("give IMAGE --board COLSxROWS --square METRES (a board on the floor), or --points CSV")
+        board = BoardSpec.parse(args.board, args.square)
+        origin = _pair(args.origin, "--origin")
+        result = floor_from_board(intr, read_image(args.image), board, origin, args.board_thickness, args.image)
+    out = Path(args.output)
+    result.pose.save(out)
+    pos = result.pose.camera_position_m
+    lines = [
+        f"floor reprojection error {result.error_rms_mm:.2f} mm RMS, {result.error_max_mm:.2f} mm max "
+        f"({result.points} points, {result.reprojection_rms_px:.3f} px)",
+        f"camera at x {pos[0]:.3f} m, y {pos[1]:.3f} m, {pos[2]:.3f} m above the floor",
+        f"wrote {out}",
+    ]
+    if result.error_rms_mm > 5:
+        lines.insert(1, "warning: more than 5 mm: re-measure the points or check the intrinsics")
+    summary = result.summary()
+    summary["output"] = str(out)
+    _emit(args, summary, lines)
+    return 0
+
+
+def _colour(args: argparse.Namespace) -> int:
+
+    from calibration.colour import Region, learn_bounds, patch_mask_at
+    from host.cli import CliError
+    from host.vision.marker import MarkerSet, replace_bounds
+    from host.vision.sources import CameraSourceConfig, open_camera, read_image
+
+    markers = MarkerSet.load(Path(args.markers))
+    robot = markers.by_name(args.robot) if args.robot else markers.robots[0]
+    if args.camera:
+        cam = open_camera(args.camera, CameraSourceConfig(lock_exposure=True, lock_white_balance=True))
+        notes = list(getattr(cam, "unsupported", []))
+        try:
+            frame = None
+            for _ in range(30):  # let the locked exposure settle
+                frame = cam.read(timeout_s=2.0) or frame
+        finally:
+            cam.close()
+        if frame is None:
+            raise CliError(f"no frame from camera '{args.camera}'")
+        image = frame.image
+    elif args.image:
+        image, notes = read_image(args.image), []
+    else:
+        raise CliError("give IMAGE (a saved frame with the marker) or --camera SPEC")
+    shape = image.shape[:2]
+    masks = []
+    if args.at:
+        if not (args.calibration and args.floor):
+            raise CliError("--at needs --calibration CAMERA_YAML and --floor FLOOR_YAML")
+        from host.vision.geometry import load_camera_model
+
+        model = load_camera_model(Path(args.calibration), Path(args.floor))
+        model.intrinsics.check_image_size(shape[1], shape[0])
+        x, y, th = _pair(args.at, "--at", 3)
+        masks = [patch_mask_at(model, robot, i, x, y, th, shape) for i in range(len(robot.patches))]
+    else:
+        regions = [args.front] + ([args.rear] if robot.rear is not None else [])
+        if any(r is None for r in regions):
+            raise CliError("give --front X,Y,W,H" + (" and --rear X,Y,W,H" if robot.rear is not None else "") + " or --at X,Y,THETA")
+        masks = [Region.parse(r).mask(shape) for r in regions]
+    import numpy as np
+
+    others = np.zeros(shape, np.uint8)
+    for m in masks:
+        others |= m
+    results = [learn_bounds(image, m, others & ~m) for m in masks]
+    robot = replace_bounds(robot, results[0].bounds, results[1].bounds if len(results) > 1 else None)
+    out = Path(args.output or args.markers)
+    markers.with_robot(robot).save(out)
+    lines = list(notes)
+    summary: dict = {"robot": robot.name, "output": str(out)}
+    for name, res in zip(("front", "rear"), results):
+        s = res.summary()
+        summary[name] = s
+        lines.append(
+            f"{name}: HSV {list(res.bounds.low)}..{list(res.bounds.high)}; {res.patch_inside:.1%} of the patch inside, "
+            f"{res.background_inside:.3%} of the background inside, {res.background_blobs} patch-sized background blobs"
+        )
+        if res.background_blobs or res.background_inside > 0.002:
+            lines.append(f"warning: {name} bounds also match the background: remove look-alike objects or choose another patch colour")
+        if res.patch_inside < 0.9:
+            lines.append(f"warning: {name} bounds miss {1 - res.patch_inside:.0%} of the patch: check the region")
+    lines.append(f"wrote {out}")
+    _emit(args, summary, lines)
+    return 0

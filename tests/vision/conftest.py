@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from host.vision import BENCH_CAMERA_YAML, BENCH_FLOOR_YAML, BENCH_MARKER_YAML, SOFTWARE_CAMERA_YAML
 from host.vision.geometry import load_camera_model
 from host.vision.marker import MarkerSet
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-OPENCV_CALIBRATION = SHARED_DATA / "opencv-calibration"
 
 
 @pytest.fixture(scope="session")
