@@ -160,7 +160,10 @@ class MarkerRenderer:
         self._gain = self._lighting_gain()
         self._clean_bg = self._render_background()  # float32 H×W×3, lit, no noise
         rng = np.random.default_rng([self.seed, 0x5EED])
-        self._noise_pool = rng.standard_normal(1 << 21).astype(np.float32) * np.float32(config.noise_sigma_dn)
+        # one pool of Gaussian noise, sliced at random offsets: drawing fresh normals per
+        # frame would cost more than the whole rest of the render
+        pool = max(1 << 21, 2 * h * w * 3)
+        self._noise_pool = rng.standard_normal(pool).astype(np.float32) * np.float32(config.noise_sigma_dn)
         self._bg_pool = [self._finish(self._clean_bg, rng) for _ in range(max(1, config.background_pool))]
         self._rect_cache: dict[float, float] = {}
 

@@ -31,16 +31,29 @@ MARKER_VERSION = 1
 
 @dataclass(frozen=True)
 class HsvBounds:
-    """Inclusive HSV box; ``low[0] > high[0]`` means the hue range wraps through 0."""
+    """Inclusive HSV box; ``low[0] > high[0]`` means the hue range wraps through 0.
+
+    ``space="bgr"`` makes it a plain BGR box instead (``host track --bgr``); marker files
+    always hold HSV.
+    """
 
     low: tuple[int, int, int]
     high: tuple[int, int, int]
+    space: str = "hsv"
 
     def __post_init__(self) -> None:
         low = tuple(int(v) for v in self.low)
         high = tuple(int(v) for v in self.high)
         if len(low) != 3 or len(high) != 3:
-            raise ValueError(f"HSV bounds need 3 numbers each, got {list(low)} and {list(high)}")
+            raise ValueError(f"colour bounds need 3 numbers each, got {list(low)} and {list(high)}")
+        if self.space not in ("hsv", "bgr"):
+            raise ValueError(f"colour space must be 'hsv' or 'bgr', got '{self.space}'")
+        if self.space == "bgr":
+            if not all(0 <= a <= b <= 255 for a, b in zip(low, high)):
+                raise ValueError(f"BGR bounds must satisfy 0 <= low <= high <= 255, got {list(low)} {list(high)}")
+            object.__setattr__(self, "low", low)
+            object.__setattr__(self, "high", high)
+            return
         if not (0 <= low[0] <= 179 and 0 <= high[0] <= 179):
             raise ValueError(f"hue bounds must be in 0..179 (OpenCV HSV), got {low[0]} and {high[0]}")
         for i in (1, 2):
@@ -51,7 +64,7 @@ class HsvBounds:
 
     @property
     def wraps(self) -> bool:
-        return self.low[0] > self.high[0]
+        return self.space == "hsv" and self.low[0] > self.high[0]
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,7 @@ class _Track:
 
 
 def colour_mask(hsv: np.ndarray, bounds: HsvBounds) -> np.ndarray:
-    """Binary mask (uint8 0/255) of the pixels inside the HSV box (hue may wrap)."""
+    """Binary mask (uint8 0/255) of the pixels inside the box (HSV image; BGR image for BGR bounds)."""
     lo, hi = bounds.low, bounds.high
     if not bounds.wraps:
         return cv2.inRange(hsv, lo, hi)
@@ -249,6 +249,7 @@ class MarkerTracker:
         self.scale = ScaleMap(model, marker.height_m)
         self.track = _Track()
         self.bounds = [p.hsv for p in marker.patches]
+        self._needs_hsv = any(b.space == "hsv" for b in self.bounds)
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
@@ -259,8 +260,8 @@ class MarkerTracker:
         elif r_px is None:
             self.subsample = 2
         else:
-            # Keep the smallest patch >= ~1.6 px in radius after subsampling so it still shows.
-            self.subsample = int(min(max(math.floor(r_px / 1.6), 1), 4))
+            # Keep the smallest patch >= ~1.2 px in radius after subsampling so it still shows.
+            self.subsample = int(min(max(math.floor(r_px / 1.2), 1), 4))
 
     # -- expected sizes ----------------------------------------------------------------
     def _expected_area(self, u: float, v: float, which: int) -> float | None:
@@ -285,6 +286,10 @@ class MarkerTracker:
     # -- public ------------------------------------------------------------------------
     def reset(self) -> None:
         self.track = _Track()
+
+    def acquire(self, image: np.ndarray) -> TrackResult | None:
+        """Full-frame search without touching the track state (what a lost frame costs)."""
+        return self._acquire(image)
 
     def update(self, image: np.ndarray, t_s: float) -> TrackResult:
         tr = self.track
@@ -379,7 +384,8 @@ class MarkerTracker:
             # converting 64 columns with SIMD): widen narrow windows.
             x0 = max(0, min(x0 - (_MIN_SIMD_WIDTH_PX - (x1 - x0)) // 2, w - _MIN_SIMD_WIDTH_PX))
             x1 = x0 + _MIN_SIMD_WIDTH_PX
-        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        win = image[y0:y1, x0:x1]
+        hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
         obs: list[PatchObservation] = []
         lo_g, hi_g = self.config.area_tolerance
         for i, (pu, pv) in enumerate(pred):
@@ -391,7 +397,8 @@ class MarkerTracker:
             bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
             if bx1 - bx0 < 3 or by1 - by0 < 3:
                 return None
-            mask = colour_mask(hsv[by0:by1, bx0:bx1], self.bounds[i])
+            bounds = self.bounds[i]
+            mask = colour_mask((win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1], bounds)
             ox, oy = x0 + bx0, y0 + by0
             n = cv2.countNonZero(mask)
             if n == 0:
@@ -451,11 +458,13 @@ class MarkerTracker:
 
     def _acquire(self, image: np.ndarray) -> TrackResult | None:
         f = self.subsample
-        small = image if f == 1 else np.ascontiguousarray(image[f // 2 :: f, f // 2 :: f])
-        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        h, w = image.shape[:2]
+        # nearest-neighbour resize: 4x cheaper than a strided numpy copy, no colour mixing
+        small = image if f == 1 else cv2.resize(image, (w // f, h // f), interpolation=cv2.INTER_NEAREST)
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if self._needs_hsv else small
         blobs = []
         for i, b in enumerate(self.bounds):
-            blobs.append(self._plausible(_blobs(colour_mask(hsv, b)), 0, 0, f, i))
+            blobs.append(self._plausible(_blobs(colour_mask(small if b.space == "bgr" else hsv, b)), 0, 0, f, i))
         best: TrackResult | None = None
         # Coarse positions cannot tell a patch from a look-alike next to it: measure the
         # few best coarse candidates at full resolution and keep the most confident.
@@ -477,11 +486,11 @@ class MarkerTracker:
         if len(raw) > 200:  # a noisy mask: keep the biggest blobs only
             raw = sorted(raw, key=lambda b: b[4])[-200:]
         a_scale = f * f
-        half = f // 2
         for x, y, bw, bh, area in raw:
             area_px = area * a_scale
-            u = (x + (bw - 1) * 0.5) * f + half + x0
-            v = (y + (bh - 1) * 0.5) * f + half + y0
+            # small pixel i samples full-resolution pixel ~i*f: map box centres back
+            u = (x + (bw - 1) * 0.5) * f + x0
+            v = (y + (bh - 1) * 0.5) * f + y0
             exp = self._expected_area(u, v, which)
             if exp is None:
                 if area_px >= 2 * a_scale:
