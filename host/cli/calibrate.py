@@ -40,12 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
     f.add_argument("--board-thickness", type=float, default=0.0, metavar="METRES", help="board thickness (default 0)")
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
+    f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
+    f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
     f.add_argument("-o", "--output", default="floor.yaml", help="floor pose YAML to write (default floor.yaml)")
     _add_json(f)
 
     c = kinds.add_parser("colour", help="HSV bounds of the marker patches")
     c.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the marker (or use --camera)")
     c.add_argument("--camera", metavar="SPEC", help="grab the frame live, exposure and white balance locked")
+    c.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
     c.add_argument("--markers", required=True, metavar="MARKER_YAML", help="marker file to update (geometry + bounds)")
     c.add_argument("--robot", default=None, help="robot name in the marker file (default: the first)")
     c.add_argument("--front", metavar="X,Y,W,H", help="pixel region inside the front patch")
@@ -152,11 +155,18 @@ def _floor(args: argparse.Namespace) -> int:
     if args.points:
         result = floor_from_points(intr, Path(args.points))
     else:
-        if not args.image or not args.board or args.square is None:
-            raise CliError("give IMAGE --board COLSxROWS --square METRES (a board on the floor), or --points CSV")
+        if not (args.image or args.camera) or not args.board or args.square is None:
+            raise CliError("give IMAGE (or --camera SPEC) --board COLSxROWS --square METRES, or --points CSV")
         board = BoardSpec.parse(args.board, args.square)
         origin = _pair(args.origin, "--origin")
-        result = floor_from_board(intr, read_image(args.image), board, origin, args.board_thickness, args.image)
+        if args.camera:
+            image, notes = _grab(args.camera, args.save_frame, lock=False)
+            for n in notes:
+                print(n)
+            name = f"camera {args.camera}"
+        else:
+            image, name = read_image(args.image), args.image
+        result = floor_from_board(intr, image, board, origin, args.board_thickness, name)
     out = Path(args.output)
     result.pose.save(out)
     pos = result.pose.camera_position_m
@@ -174,27 +184,39 @@ def _floor(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grab(spec: str, save: str | None, lock: bool):
+    """One settled frame from a live camera (exposure and white balance locked if asked)."""
+    import cv2
+
+    from host.cli import CliError
+    from host.vision.sources import CameraSourceConfig, open_camera
+
+    cam = open_camera(spec, CameraSourceConfig(lock_exposure=lock, lock_white_balance=lock))
+    notes = list(getattr(cam, "unsupported", []))
+    frame = None
+    try:
+        for _ in range(30):  # let exposure settle, and skip the first frames webcams spoil
+            frame = cam.read(timeout_s=2.0) or frame
+    finally:
+        cam.close()
+    if frame is None:
+        raise CliError(f"no frame from camera '{spec}'")
+    if save:
+        cv2.imwrite(save, frame.image)
+    return frame.image, notes
+
+
 def _colour(args: argparse.Namespace) -> int:
 
     from calibration.colour import Region, learn_bounds, patch_mask_at
     from host.cli import CliError
     from host.vision.marker import MarkerSet, replace_bounds
-    from host.vision.sources import CameraSourceConfig, open_camera, read_image
+    from host.vision.sources import read_image
 
     markers = MarkerSet.load(Path(args.markers))
     robot = markers.by_name(args.robot) if args.robot else markers.robots[0]
     if args.camera:
-        cam = open_camera(args.camera, CameraSourceConfig(lock_exposure=True, lock_white_balance=True))
-        notes = list(getattr(cam, "unsupported", []))
-        try:
-            frame = None
-            for _ in range(30):  # let the locked exposure settle
-                frame = cam.read(timeout_s=2.0) or frame
-        finally:
-            cam.close()
-        if frame is None:
-            raise CliError(f"no frame from camera '{args.camera}'")
-        image = frame.image
+        image, notes = _grab(args.camera, args.save_frame, lock=True)
     elif args.image:
         image, notes = read_image(args.image), []
     else:
