@@ -61,3 +61,25 @@ def test_step_tests_recover_the_plants_motor(seed, tmp_path):
 def test_too_few_steps_is_a_clear_error():
     with pytest.raises(ValueError, match="usable steps"):
         fit_motor([], 0.5, 0.03, 7.4)
+
+
+def test_calibrate_motor_cli_through_the_tracker_then_run_with_the_fit(host_cli, tmp_path):
+    """The whole procedure as a user runs it in the sim: camera → tracker → fit → file → host run."""
+    import json
+
+    out = tmp_path / "motor.yaml"
+    r = host_cli("calibrate", "motor", "--sim", "-o", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    for key in ("back_emf_v_s_per_rad", "dead_band_v", "resistance_over_efficiency_ohm"):
+        assert s[key] == pytest.approx(s["plant"][key], rel=0.05), key
+    r = host_cli("run", "--sim", "--duration", "15", "--motor", str(out), "--json", "--log", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.strip().splitlines()[-1])["rms_position_error_m"] < 0.02
+
+
+def test_a_file_that_is_not_a_motor_fit_is_refused(host_cli, tmp_path):
+    bad = tmp_path / "m.yaml"
+    bad.write_text("kind: something\n")
+    r = host_cli("run", "--sim", "--motor", str(bad))
+    assert r.returncode == 2 and "not a motor file" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -58,11 +58,18 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (needed with --at)")
     c.add_argument("-o", "--output", help="marker file to write (default: overwrite --markers)")
     _add_json(c)
+
+    from host.cli import calibrate_motor
+
+    calibrate_motor.add_arguments(kinds.add_parser("motor", help="drive model from PWM step tests (torque → PWM)"))
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    return {"intrinsics": _intrinsics, "floor": _floor, "colour": _colour}[args.kind](args)
+    from host.cli import calibrate_motor
+
+    return {"intrinsics": _intrinsics, "floor": _floor, "colour": _colour,
+            "motor": calibrate_motor.run}[args.kind](args)
 
 
 def _emit(args: argparse.Namespace, summary: dict, lines: list[str]) -> None:
