@@ -52,6 +52,14 @@ def summarise(cols: Mapping[str, np.ndarray], settle_s: float) -> dict[str, floa
         "saturated_fraction": float(np.mean(cols["saturated"] > 0)),
         "ground_truth": bool(have_truth),
     }
+    if have_truth:
+        # the estimator against ground truth, wherever it claimed a valid pose
+        ok = cols["tracking"] > 0
+        if ok.sum() > 2:
+            d_pos = np.hypot(cols["x_est_m"] - cols["x_true_m"], cols["y_est_m"] - cols["y_true_m"])[ok]
+            d_th = wrap_angle(cols["theta_est_rad"] - cols["theta_true_rad"])[ok]
+            summary["estimator_rms_m"] = float(np.sqrt(np.mean(d_pos**2)))
+            summary["estimator_rms_rad"] = float(np.sqrt(np.mean(d_th**2)))
     return summary
 
 

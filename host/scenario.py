@@ -35,6 +35,8 @@ class Scenario:
     settle_s: float  # metrics are taken after this time (the transient is excluded)
     trajectory: TrajectoryConfig
     arena: Arena | None = None
+    estimator: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides (vision feedback)
+    latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     sim: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -52,8 +52,12 @@ def nominal_inertia_nu(gains: GainSet, d_m: float) -> np.ndarray:
 
 def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
     known = {f.name for f in dataclasses.fields(EstimatorConfig)}
-    overrides = {k: v for k, v in scenario.sim.get("estimator", {}).items() if k in known}
-    return EstimatorConfig(**overrides)
+    unknown = sorted(set(scenario.estimator) - known)
+    if unknown:
+        from host.config import ConfigError
+
+        raise ConfigError(f"scenario '{scenario.name}': unknown estimator key '{unknown[0]}' (known: {', '.join(sorted(known))})")
+    return EstimatorConfig(**{k: float(v) if isinstance(v, (int, float)) else v for k, v in scenario.estimator.items()})
 
 
 def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,

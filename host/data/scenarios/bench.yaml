@@ -15,6 +15,9 @@ arena:
   width_m: 2.0
   height_m: 1.5
   margin_m: 0.08
+estimator:
+  command_delay_s: 0.0   # the simulated link applies a command at once (a real USB link: ~0.004)
+latency_budget_ms: 100   # the gains were tuned for 60 ms camera latency + one frame
 sim:
   start_pose: [0.3, -0.1, 1.5708]
   disturbance: none
