@@ -37,6 +37,7 @@ class Scenario:
     arena: Arena | None = None
     estimator: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides (vision feedback)
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
+    max_speed_m_s: float | None = None  # estimated speed above this → motors stopped
     sim: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -100,7 +100,8 @@ def _run_sim(args: argparse.Namespace) -> int:
         log.warning(msg)
         run_log.event(0.0, "warning: " + msg)
     loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena,
-                                  latency_budget_ms=scenario.latency_budget_ms),
+                                  latency_budget_ms=scenario.latency_budget_ms,
+                                  max_speed_m_s=scenario.max_speed_m_s or 1e9),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(controller_name, profile.geometry, gains, period),
                        Actuation(host_actuator), ends.link, trajectory, profile.geometry, run_log,

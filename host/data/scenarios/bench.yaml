@@ -17,6 +17,7 @@ arena:
   margin_m: 0.08
 estimator:
   command_delay_s: 0.0   # the simulated link applies a command at once (a real USB link: ~0.004)
+max_speed_m_s: 0.5      # a TT-motor robot tops out near 0.6 m/s: faster means a runaway
 latency_budget_ms: 100   # the gains were tuned for 60 ms camera latency + one frame
 sim:
   start_pose: [0.3, -0.1, 1.5708]

@@ -1,0 +1,51 @@
+"""The loop's safety rules, end to end in the sim (ground truth from the plant)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from host.runlog import read_steps
+
+BENCH = (Path(__file__).parents[1] / "host/data/scenarios/bench.yaml").read_text()
+
+
+def _scenario(tmp_path, text):
+    p = tmp_path / "scenario.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_robot_outside_the_arena_margin_is_stopped_and_the_run_ends(host_cli, tmp_path):
+    scen = _scenario(tmp_path, BENCH.replace("start_pose: [0.3, -0.1, 1.5708]", "start_pose: [0.95, 0.0, 0.0]"))
+    run = tmp_path / "run"
+    r = host_cli("run", "--sim", "--scenario", scen, "--duration", "5", "--json", "--log", str(run))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["stop_reason"] == "arena edge"
+    assert "arena margin" in (run / "events.log").read_text()
+    cols = read_steps(run)
+    assert np.all(cols["duty_r"] == 0) and np.all(cols["duty_l"] == 0)  # never drove towards the edge
+
+
+def test_speed_limit_holds_the_motors(host_cli, tmp_path):
+    scen = _scenario(tmp_path, BENCH.replace("max_speed_m_s: 0.5", "max_speed_m_s: 0.15"))
+    run = tmp_path / "run"
+    r = host_cli("run", "--sim", "--scenario", scen, "--duration", "6", "--json", "--log", str(run))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["safety_events"]["speed_limit"] > 0
+    cols = read_steps(run)
+    fast = np.hypot(np.diff(cols["x_est_m"]), np.diff(cols["y_est_m"])) / np.diff(cols["t_s"]) > 0.15
+    held_after = cols["moving"][1:][fast]
+    assert np.mean(held_after == 0) > 0.5  # mostly held while over the limit
+
+
+def test_nothing_moves_before_the_first_pose(host_cli, tmp_path):
+    run = tmp_path / "run"
+    r = host_cli("run", "--sim", "--duration", "2", "--log", str(run))
+    assert r.returncode == 0, r.stderr
+    cols = read_steps(run)
+    early = cols["t_s"] < 0.06  # the first frame arrives after the camera's 60 ms latency
+    assert np.all(cols["moving"][early] == 0) and np.all(cols["duty_r"][early] == 0)
+    assert "waiting for the first pose" in (run / "events.log").read_text()
