@@ -1,3 +1,145 @@
-# Placeholder until the firmware issue lands.
-all:
-	@echo "firmware: nothing to build yet"
+# Firmware build with Debian's gcc-avr + avr-libc + arduino-core-avr (no PlatformIO needed).
+# The same sources, flags and pin configurations as platformio.ini (a test checks it).
+#
+#   make                 all firmware builds + avr-size + build/sizes.json + simavr harness
+#   make test            host-compiled C unit tests (protocol, state machine, shared vectors)
+#   make fuzz            libFuzzer + ASan + UBSan on the frame decoder for FUZZ_SECONDS
+#   make flash PORT=/dev/ttyUSB0 [ENV=uno]   upload with avrdude (arduino bootloader)
+#   make sizes           print the size table again
+ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
+CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
+VARIANT_DIR := $(ARDUINO_DIR)/variants/standard
+BUILD       ?= build
+MCU         := atmega328p
+F_CPU       := 16000000L
+PYTHON      ?= python3
+FUZZ_SECONDS ?= 20
+
+# ---- builds: one per PlatformIO environment (name = env name) ------------------------------
+ENVS := uno uno_tb6612 uno_dualpwm nanoatmega328 nanoatmega328old
+ENV_FLAGS_uno              := -DFW_BOARD=1 -DFW_DRIVER=1 -DFW_WATCHDOG=1
+ENV_FLAGS_uno_tb6612       := -DFW_BOARD=1 -DFW_DRIVER=2 -DFW_WATCHDOG=1
+ENV_FLAGS_uno_dualpwm      := -DFW_BOARD=1 -DFW_DRIVER=3 -DFW_WATCHDOG=1
+ENV_FLAGS_nanoatmega328    := -DFW_BOARD=2 -DFW_DRIVER=1 -DFW_WATCHDOG=1
+ENV_FLAGS_nanoatmega328old := -DFW_BOARD=3 -DFW_DRIVER=1 -DFW_WATCHDOG=0
+UPLOAD_BAUD_uno              := 115200
+UPLOAD_BAUD_uno_tb6612       := 115200
+UPLOAD_BAUD_uno_dualpwm      := 115200
+UPLOAD_BAUD_nanoatmega328    := 115200
+UPLOAD_BAUD_nanoatmega328old := 57600
+
+# project sources and flags (platformio.ini: src_dir, lib_dir, include_dir, build_flags)
+FW_SRCS  := src/main.cpp lib/protocol/protocol.c lib/fwcore/fwcore.c
+FW_FLAGS := -Wall -Wextra -Iinclude -Ilib/protocol -Ilib/fwcore
+
+# the Arduino IDE 1.8 / PlatformIO atmelavr compiler flags
+CC_AVR  := avr-gcc
+CXX_AVR := avr-g++
+AR_AVR  := avr-gcc-ar
+ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
+OPT_FLAGS  := -Os -g -ffunction-sections -fdata-sections -flto -fno-fat-lto-objects
+CFLAGS_AVR   := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu11
+CXXFLAGS_AVR := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu++11 -fpermissive -fno-exceptions \
+                -fno-threadsafe-statics -Wno-error=narrowing -DDECIMAL_DIG=__DECIMAL_DIG__
+LDFLAGS_AVR  := -mmcu=$(MCU) -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections
+CORE_INC := -I$(CORE_DIR) -I$(VARIANT_DIR)
+
+CORE_C   := $(wildcard $(CORE_DIR)/*.c)
+CORE_CXX := $(wildcard $(CORE_DIR)/*.cpp)
+CORE_S   := $(wildcard $(CORE_DIR)/*.S)
+CORE_OBJS := $(patsubst $(CORE_DIR)/%,$(BUILD)/core/%.o,$(CORE_C) $(CORE_CXX) $(CORE_S))
+
+# ---- host tools ----------------------------------------------------------------------------
+HOST_CC     ?= gcc
+HOST_CFLAGS := -std=c99 -O1 -g -Wall -Wextra -Werror -Ilib/protocol -Ilib/fwcore -Iinclude
+SIMAVR_INC  ?= /usr/include/simavr
+HARNESS     := $(BUILD)/simavr-harness
+TESTS       := $(BUILD)/test_protocol $(BUILD)/test_fwcore
+DRIVER      := $(BUILD)/fwcore_driver
+
+.PHONY: all firmware sizes test fuzz harness host-tools flash clean
+all: firmware harness host-tools
+	@$(MAKE) --no-print-directory sizes
+
+firmware: $(foreach e,$(ENVS),$(BUILD)/$(e)/firmware.hex $(BUILD)/$(e)/pins.json)
+
+sizes: firmware
+	@$(PYTHON) tools/sizes.py $(BUILD) $(ENVS)
+
+$(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
+	@mkdir -p $(@D)
+	$(CC_AVR) -c $(CFLAGS_AVR) -w $(CORE_INC) $< -o $@
+$(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp
+	@mkdir -p $(@D)
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) -w $(CORE_INC) $< -o $@
+$(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
+	@mkdir -p $(@D)
+	$(CC_AVR) -c -x assembler-with-cpp $(ARCH_FLAGS) -flto $(CORE_INC) $< -o $@
+$(BUILD)/core/core.a: $(CORE_OBJS)
+	rm -f $@
+	$(AR_AVR) rcs $@ $^
+
+define ENV_RULES
+$(BUILD)/$(1)/main.cpp.o: src/main.cpp $(wildcard include/*.h lib/*/*.h) Makefile
+	@mkdir -p $$(@D)
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
+$(BUILD)/$(1)/protocol.c.o: lib/protocol/protocol.c lib/protocol/protocol.h Makefile
+	@mkdir -p $$(@D)
+	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+$(BUILD)/$(1)/fwcore.c.o: lib/fwcore/fwcore.c $(wildcard lib/*/*.h) Makefile
+	@mkdir -p $$(@D)
+	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+$(BUILD)/$(1)/firmware.elf: $(BUILD)/$(1)/main.cpp.o $(BUILD)/$(1)/protocol.c.o $(BUILD)/$(1)/fwcore.c.o $(BUILD)/core/core.a
+	$(CC_AVR) $(LDFLAGS_AVR) -o $$@ $$^ -lm
+	avr-size $$@
+$(BUILD)/$(1)/firmware.hex: $(BUILD)/$(1)/firmware.elf
+	avr-objcopy -O ihex -R .eeprom $$< $$@
+$(BUILD)/$(1)/pins.json: tools/pins_dump.c include/config.h Makefile
+	@mkdir -p $$(@D)
+	$(HOST_CC) -std=c99 -Wall -Iinclude $(ENV_FLAGS_$(1)) -DFW_ENV_NAME='"$(1)"' $$< -o $(BUILD)/$(1)/pins_dump
+	$(BUILD)/$(1)/pins_dump > $$@
+endef
+$(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
+
+# ---- simavr harness ------------------------------------------------------------------------
+harness: $(HARNESS)
+$(HARNESS): sim/harness.c Makefile
+	@mkdir -p $(@D)
+	$(HOST_CC) -std=gnu99 -O2 -g -Wall -Wextra -I$(SIMAVR_INC) $< -o $@ -lsimavr -lelf -lm -lpthread
+
+# ---- host-compiled tests -------------------------------------------------------------------
+LIB_SRCS := lib/protocol/protocol.c lib/fwcore/fwcore.c
+host-tools: $(TESTS) $(DRIVER)
+$(BUILD)/test_protocol: test/test_protocol.c test/vectors.h lib/protocol/protocol.c lib/protocol/protocol.h
+	@mkdir -p $(@D)
+	$(HOST_CC) $(HOST_CFLAGS) -fsanitize=address,undefined $< lib/protocol/protocol.c -o $@
+$(BUILD)/test_fwcore: test/test_fwcore.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+	@mkdir -p $(@D)
+	$(HOST_CC) $(HOST_CFLAGS) -fsanitize=address,undefined $< $(LIB_SRCS) -o $@
+$(DRIVER): test/fwcore_driver.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+	@mkdir -p $(@D)
+	$(HOST_CC) $(HOST_CFLAGS) $< $(LIB_SRCS) -o $@
+
+test: $(TESTS)
+	$(BUILD)/test_protocol lib/protocol/test_vectors.json
+	$(BUILD)/test_fwcore
+
+# ---- fuzzer (clang libFuzzer + ASan + UBSan) -----------------------------------------------
+FUZZER := $(BUILD)/fuzz_decoder
+$(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+	@mkdir -p $(@D)
+	clang -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	      -Ilib/protocol -Ilib/fwcore -Iinclude $< $(LIB_SRCS) -o $@
+fuzz: $(FUZZER)
+	@mkdir -p $(BUILD)/fuzz-corpus
+	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus
+
+# ---- flashing ------------------------------------------------------------------------------
+ENV ?= uno
+flash: $(BUILD)/$(ENV)/firmware.hex
+	@test -n "$(PORT)" || { echo "flash: give the port, e.g. make -C firmware flash PORT=/dev/ttyUSB0 [ENV=uno]"; exit 2; }
+	@command -v avrdude >/dev/null || { echo "flash: avrdude not found (sudo apt-get install avrdude)"; exit 2; }
+	avrdude -p m328p -c arduino -P $(PORT) -b $(UPLOAD_BAUD_$(ENV)) -D -U flash:w:$<:i
+
+clean:
+	rm -rf $(BUILD)

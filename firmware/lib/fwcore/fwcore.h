@@ -1,0 +1,85 @@
+/*
+ * fwcore.h -- the firmware's safety state machine, independent of the hardware.
+ *
+ * Compiled into the AVR firmware (firmware/src/main.cpp supplies the UART, the
+ * motor outputs and the clock) and into host programs (unit tests, the fuzzer and
+ * the state-machine driver that the Python model is checked against).
+ *
+ * States (docs/protocol.md, "State machine"):
+ *   DISARMED  boot state; motors off; SET_PWM rejected (NAK 7).
+ *   ARMED     SET_PWM applied (clamped to pwm_limit, slewed); a valid SET_PWM must
+ *             arrive within failsafe_ms or the state becomes FAILSAFE.
+ *   FAILSAFE  motors off at once (no slew); ARM needed to drive again.
+ *   FAULT     motors off; entered at boot after a watchdog reset and when the battery
+ *             stays below battery_min_mv for 500 ms; ARM refused (NAK 9); STOP clears
+ *             it once the cause is gone.
+ * Units: time in ms of the firmware clock (millis), duties in PWM counts -255..255
+ * (positive = wheel forward), battery in mV.
+ */
+#ifndef FWCORE_H
+#define FWCORE_H
+
+#include <stdint.h>
+#include "protocol.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define FW_VERSION_MAJOR 1u
+#define FW_VERSION_MINOR 0u
+#define FW_VERSION_PATCH 0u
+
+#define FW_PWM_MAX 255
+#define FW_DEFAULT_FAILSAFE_MS 250u
+#define FW_DEFAULT_PWM_LIMIT 255u
+#define FW_DEFAULT_SLEW_PER_S 0u
+#define FW_DEFAULT_TELEMETRY_MS 50u
+#define FW_DEFAULT_BATTERY_MIN_MV 0u
+#define FW_LOW_BATTERY_MS 500u      /* battery below the minimum this long -> FAULT */
+#define FW_FAILSAFE_MIN_MS 20u
+#define FW_FAILSAFE_MAX_MS 5000u
+#define FW_TELEMETRY_MIN_MS 10u
+#define FW_TELEMETRY_MAX_MS 1000u
+
+#define FW_RIGHT 0
+#define FW_LEFT 1
+
+#define FW_RESET_WDRF 0x08u
+
+typedef struct {
+    proto_config_t cfg;
+    uint8_t state;            /* FW_STATE_* */
+    uint8_t board, driver, reset_cause;
+    uint8_t last_error;
+    uint8_t low_batt;         /* battery below minimum since low_batt_since_ms */
+    uint16_t seq_applied;
+    uint16_t telem_seq;
+    int16_t target[2];        /* requested duty after pwm_limit, counts (right, left) */
+    int16_t applied[2];       /* duty driven now, after slew, counts */
+    uint16_t slew_acc;        /* slew remainder, counts*ms/s */
+    uint16_t battery_mv;
+    uint16_t rx_ok, err_crc, err_frame, err_rejected, err_overflow, failsafe_count;
+    uint32_t last_cmd_ms, last_tick_ms, last_telem_ms, low_batt_since_ms;
+} fw_core_t;
+
+/* Supplied by the platform: queue one complete wire frame; return 1 if queued,
+ * 0 if there was no room (counted as PROTO_ERR_TX_OVERFLOW). Must not block. */
+uint8_t fw_port_tx(const uint8_t *wire, uint8_t len);
+
+void fw_core_init(fw_core_t *c, uint8_t board, uint8_t driver, uint8_t reset_cause, uint32_t now_ms);
+/* Sends INFO with seq 0: the banner the host waits for after opening the port. */
+void fw_core_banner(fw_core_t *c);
+/* A valid frame (CRC checked) from proto_rx_push. */
+void fw_core_on_frame(fw_core_t *c, const uint8_t *payload, uint8_t len, uint32_t now_ms);
+/* A discarded frame or a lost byte: PROTO_ERR_CRC, _COBS, _OVERSIZE, _SHORT, _RX_OVERFLOW. */
+void fw_core_on_error(fw_core_t *c, uint8_t err);
+/* Call often (every loop): failsafe, slew, battery fault, periodic telemetry. */
+void fw_core_tick(fw_core_t *c, uint32_t now_ms);
+void fw_core_set_battery(fw_core_t *c, uint16_t mv);
+void fw_core_send_telemetry(fw_core_t *c, uint32_t now_ms);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
