@@ -186,12 +186,17 @@ extern "C" void fw_early_init(void)
 /* ---- battery ADC (polled) ---- */
 static uint16_t batt_mv;
 
-static void adc_poll(void)
+/* every 16 ms: read the finished conversion, filter, start the next one. The scale is a
+ * multiply and shift (no 32-bit division in the main loop: it would delay commands). */
+#define BATT_SCALE_Q16 ((uint32_t)((FW_BATT_FULL_SCALE_MV * 65536UL + 511UL) / 1023UL))
+static void adc_poll(uint32_t now_ms)
 {
-    if (ADCSRA & _BV(ADSC)) return;
+    static uint8_t last_ms;
+    if ((uint8_t)((uint8_t)now_ms - last_ms) < 16u || (ADCSRA & _BV(ADSC))) return;
+    last_ms = (uint8_t)now_ms;
     {
         uint16_t raw = ADC;
-        uint16_t mv = (uint16_t)(((uint32_t)raw * FW_BATT_FULL_SCALE_MV) / 1023UL);
+        uint16_t mv = (uint16_t)(((uint32_t)raw * BATT_SCALE_Q16) >> 16);
         batt_mv = batt_mv == 0 ? mv : (uint16_t)(((uint32_t)batt_mv * 3u + mv) >> 2);
         fw_core_set_battery(&core, batt_mv);
     }
@@ -236,9 +241,12 @@ void loop(void)
         rx_lost = 0;
         fw_core_on_error(&core, PROTO_ERR_RX_OVERFLOW);
     }
-    fw_core_tick(&core, millis());
-    outputs_update();
-    adc_poll();
+    {
+        uint32_t now = millis();
+        fw_core_tick(&core, now);
+        outputs_update();
+        adc_poll(now);
+    }
 #if FW_WATCHDOG
     wdt_reset();
 #endif

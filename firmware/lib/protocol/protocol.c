@@ -1,8 +1,16 @@
 /* protocol.c -- see protocol.h and docs/protocol.md. */
 #include "protocol.h"
+#ifdef __AVR__
+#include <util/crc16.h>
+#endif
 
 uint16_t proto_crc16_update(uint16_t crc, uint8_t byte)
 {
+#ifdef __AVR__
+    /* avr-libc's hand-written step for poly 0x1021 MSB first (XMODEM uses the same step
+     * with init 0; with init 0xFFFF it is CCITT-FALSE): ~20 cycles a byte, no table. */
+    return _crc_xmodem_update(crc, byte);
+#else
     /* CRC-16/CCITT-FALSE (poly 0x1021, MSB first), table-free byte step. */
     crc = (uint16_t)((crc >> 8) | (crc << 8));
     crc ^= byte;
@@ -10,6 +18,7 @@ uint16_t proto_crc16_update(uint16_t crc, uint8_t byte)
     crc ^= (uint16_t)(crc << 12);
     crc ^= (uint16_t)((crc & 0xFFu) << 5);
     return crc;
+#endif
 }
 
 uint16_t proto_crc16(const uint8_t *data, size_t len)
