@@ -103,11 +103,12 @@ def cobs_encode(data: bytes) -> bytes:
     out = bytearray([0])
     code_at = 0
     code = 1
-    for b in data:
+    n = len(data)
+    for i, b in enumerate(data):
         if b != 0:
             out.append(b)
             code += 1
-        if b == 0 or code == 0xFF:
+        if b == 0 or (code == 0xFF and i + 1 < n):
             out[code_at] = code
             code = 1
             code_at = len(out)

@@ -40,7 +40,7 @@ size_t proto_cobs_encode(const uint8_t *in, size_t len, uint8_t *out, size_t cap
             out[o++] = in[i];
             code++;
         }
-        if (in[i] == 0 || code == 0xFFu) {
+        if (in[i] == 0 || (code == 0xFFu && i + 1 < len)) {
             out[code_at] = code;
             code = 1;
             if (o >= cap) return 0;

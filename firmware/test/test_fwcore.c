@@ -1,0 +1,205 @@
+/* Host-compiled unit tests of the firmware state machine (lib/fwcore). */
+#include <stdio.h>
+#include <string.h>
+#include "fwcore.h"
+
+static int failures, checks;
+#define CHECK(cond, ...) do { checks++; if (!(cond)) { failures++; fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__); fprintf(stderr, __VA_ARGS__); fprintf(stderr, "\n"); } } while (0)
+
+/* capture of transmitted frames */
+static uint8_t txlog[4096];
+static size_t txlen;
+static int tx_full;
+uint8_t fw_port_tx(const uint8_t *wire, uint8_t len)
+{
+    if (tx_full || txlen + len > sizeof txlog) return 0;
+    memcpy(txlog + txlen, wire, len);
+    txlen += len;
+    return 1;
+}
+
+/* decode the captured frames; count those of `type` (and the last NAK code) */
+static int count_tx(uint8_t type, uint8_t *nak_code)
+{
+    proto_rx_t rx;
+    size_t i;
+    int n = 0;
+    proto_rx_init(&rx);
+    for (i = 0; i < txlen; i++)
+        if (proto_rx_push(&rx, txlog[i]) == PROTO_RX_FRAME && rx.buf[0] == type) {
+            n++;
+            if (type == MSG_NAK && nak_code) *nak_code = rx.buf[4];
+        }
+    return n;
+}
+
+static fw_core_t c;
+static uint32_t now;
+
+static void send(uint8_t type, uint16_t seq, const uint8_t *body, uint8_t blen)
+{
+    uint8_t p[PROTO_MAX_PAYLOAD];
+    p[0] = type;
+    proto_put_u16(p + 1, seq);
+    if (blen) memcpy(p + 3, body, blen);
+    fw_core_on_frame(&c, p, (uint8_t)(3 + blen), now);
+}
+static void pwm(uint16_t seq, int16_t r, int16_t l)
+{
+    uint8_t b[4];
+    proto_put_u16(b, (uint16_t)r);
+    proto_put_u16(b + 2, (uint16_t)l);
+    send(MSG_SET_PWM, seq, b, 4);
+}
+static void advance(uint32_t ms)
+{
+    uint32_t end = now + ms;
+    while (now < end) fw_core_tick(&c, ++now);
+}
+static void config(uint16_t fs, uint8_t lim, uint16_t slew, uint16_t tel, uint16_t bmin)
+{
+    proto_config_t cfg = {fs, lim, slew, tel, bmin};
+    uint8_t b[BODY_LEN_CONFIG];
+    proto_put_config(b, &cfg);
+    send(MSG_CONFIG, 50, b, sizeof b);
+}
+static void reset(uint8_t cause)
+{
+    now = 1000;
+    txlen = 0;
+    tx_full = 0;
+    fw_core_init(&c, 0, 0, cause, now);
+}
+
+int main(void)
+{
+    uint8_t code = 0;
+
+    /* boots disarmed; banner; wheel commands rejected with NAK 7 and no motion */
+    reset(1);
+    CHECK(c.state == FW_STATE_DISARMED, "boot state");
+    fw_core_banner(&c);
+    CHECK(count_tx(MSG_INFO, NULL) == 1, "banner");
+    pwm(1, 100, 100);
+    CHECK(c.applied[0] == 0 && c.applied[1] == 0, "disarmed must not move");
+    CHECK(count_tx(MSG_NAK, &code) == 1 && code == PROTO_ERR_NOT_ARMED, "NAK not armed");
+
+    /* arm, drive, seq_applied */
+    send(MSG_ARM, 2, NULL, 0);
+    CHECK(c.state == FW_STATE_ARMED && count_tx(MSG_ACK, NULL) == 1, "arm");
+    pwm(3, 100, -200);
+    CHECK(c.applied[0] == 100 && c.applied[1] == -200 && c.seq_applied == 3, "drive");
+    /* out of range: rejected, previous command stays */
+    pwm(4, 256, 0);
+    CHECK(c.applied[0] == 100 && c.seq_applied == 3 && count_tx(MSG_NAK, &code) == 2 && code == PROTO_ERR_RANGE,
+          "range");
+    /* failsafe: alive at 250 ms, FAILSAFE after */
+    advance(250);
+    CHECK(c.state == FW_STATE_ARMED && c.applied[0] == 100, "still armed at the timeout");
+    advance(1);
+    CHECK(c.state == FW_STATE_FAILSAFE && c.applied[0] == 0 && c.applied[1] == 0 && c.failsafe_count == 1,
+          "failsafe stops at once");
+    pwm(5, 50, 50);
+    CHECK(c.applied[0] == 0, "failsafe needs re-arm");
+    send(MSG_ARM, 6, NULL, 0);
+    pwm(7, 50, 50);
+    CHECK(c.state == FW_STATE_ARMED && c.applied[0] == 50, "re-armed");
+    /* commands keep it alive */
+    {
+        int k;
+        for (k = 0; k < 20; k++) { advance(200); pwm((uint16_t)(8 + k), 60, 60); }
+        CHECK(c.state == FW_STATE_ARMED, "regular commands keep it armed");
+    }
+    /* stop disarms and zeroes */
+    send(MSG_STOP, 40, NULL, 0);
+    CHECK(c.state == FW_STATE_DISARMED && c.applied[0] == 0, "stop");
+
+    /* configuration: ranges, pwm limit, slew */
+    reset(1);
+    config(10, 255, 0, 50, 0);
+    CHECK(count_tx(MSG_NAK, &code) == 1 && code == PROTO_ERR_RANGE && c.cfg.failsafe_ms == 250, "failsafe 10 ms rejected");
+    config(100, 255, 0, 5, 0);
+    CHECK(count_tx(MSG_NAK, NULL) == 2, "telemetry 5 ms rejected");
+    config(100, 120, 0, 0, 0);
+    CHECK(c.cfg.failsafe_ms == 100 && c.cfg.pwm_limit == 120, "config applied");
+    send(MSG_ARM, 1, NULL, 0);
+    pwm(2, 255, -255);
+    CHECK(c.applied[0] == 120 && c.applied[1] == -120, "pwm limit");
+    advance(101);
+    CHECK(c.state == FW_STATE_FAILSAFE, "configured failsafe 100 ms");
+    config(250, 255, 1000, 0, 0); /* 1000 counts/s = 1 count per ms */
+    send(MSG_ARM, 3, NULL, 0);
+    pwm(4, 100, -100);
+    CHECK(c.applied[0] == 0, "slew: no jump");
+    advance(50);
+    CHECK(c.applied[0] == 50 && c.applied[1] == -50, "slew 1 count/ms: %d %d", c.applied[0], c.applied[1]);
+    pwm(5, 100, -100);
+    advance(100);
+    CHECK(c.applied[0] == 100 && c.applied[1] == -100, "slew reaches the target");
+    send(MSG_STOP, 6, NULL, 0);
+    CHECK(c.applied[0] == 0, "stop bypasses slew");
+
+    /* periodic telemetry: 20 ms period -> 5 frames in 100 ms */
+    reset(1);
+    config(250, 255, 0, 20, 0);
+    txlen = 0;
+    advance(100);
+    CHECK(count_tx(MSG_TELEMETRY, NULL) == 5, "telemetry rate: %d", count_tx(MSG_TELEMETRY, NULL));
+    txlen = 0;
+    send(MSG_GET_TELEMETRY, 9, NULL, 0);
+    CHECK(count_tx(MSG_TELEMETRY, NULL) == 1, "telemetry on request");
+
+    /* watchdog reset -> FAULT; ARM refused; STOP clears */
+    reset(FW_RESET_WDRF);
+    CHECK(c.state == FW_STATE_FAULT, "watchdog reset boots into FAULT");
+    send(MSG_ARM, 1, NULL, 0);
+    CHECK(c.state == FW_STATE_FAULT && count_tx(MSG_NAK, &code) == 1 && code == PROTO_ERR_FAULT, "arm refused in fault");
+    send(MSG_STOP, 2, NULL, 0);
+    CHECK(c.state == FW_STATE_DISARMED, "stop clears a watchdog fault");
+
+    /* low battery: FAULT after 500 ms below the minimum, stays while low */
+    reset(1);
+    config(250, 255, 0, 0, 6000);
+    fw_core_set_battery(&c, 7400);
+    send(MSG_ARM, 1, NULL, 0);
+    advance(100);
+    pwm(2, 80, 80);
+    fw_core_set_battery(&c, 5000);
+    advance(200);
+    pwm(3, 80, 80);
+    advance(200);
+    pwm(4, 80, 80);
+    CHECK(c.state == FW_STATE_ARMED, "short dip tolerated");
+    advance(101);
+    CHECK(c.state == FW_STATE_FAULT && c.applied[0] == 0, "low battery fault");
+    send(MSG_STOP, 5, NULL, 0);
+    CHECK(c.state == FW_STATE_FAULT, "fault persists while the battery is low");
+    fw_core_set_battery(&c, 7000);
+    advance(1);
+    send(MSG_STOP, 6, NULL, 0);
+    CHECK(c.state == FW_STATE_DISARMED, "fault cleared when the battery recovered");
+
+    /* unknown type, wrong length, ping */
+    reset(1);
+    send(0x42, 1, NULL, 0);
+    CHECK(count_tx(MSG_NAK, &code) == 1 && code == PROTO_ERR_UNKNOWN_TYPE, "unknown type");
+    send(MSG_ARM, 2, (const uint8_t *)"x", 1);
+    CHECK(count_tx(MSG_NAK, &code) == 2 && code == PROTO_ERR_LENGTH && c.state == FW_STATE_DISARMED, "length");
+    {
+        const uint8_t tok[4] = {1, 2, 3, 4};
+        send(MSG_PING, 3, tok, 4);
+        CHECK(count_tx(MSG_PONG, NULL) == 1, "pong");
+    }
+    /* a full transmit buffer is counted, never blocks */
+    tx_full = 1;
+    send(MSG_HELLO, 4, NULL, 0);
+    CHECK(c.err_overflow == 1 && c.last_error == PROTO_ERR_TX_OVERFLOW, "tx overflow counted");
+    /* error counters saturate */
+    {
+        int k;
+        for (k = 0; k < 70000; k++) fw_core_on_error(&c, PROTO_ERR_CRC);
+        CHECK(c.err_crc == 0xFFFF, "saturating counter");
+    }
+    printf("test_fwcore: %d checks, %d failures\n", checks, failures);
+    return failures ? 1 : 0;
+}
