@@ -16,7 +16,8 @@
  *   regs       "regs CYCLE HEX" with the data space 0x20..0xFF (I/O registers: PORTx, OCRxx...)
  *   lat        "lat N MEDIAN MAX" command-to-output latency in cycles: from the cycle the UART
  *              raised RXC for a frame's 0x00 delimiter to the first change of a motor-output
- *              register (OCR0A/B, OCR1A/B, TCCR0A, TCCR1A, PORTB, PORTD) after it
+ *              register (OCR0A/B, OCR1A/B, TCCR0A, TCCR1A, PORTB, PORTD) after it, if that
+ *              change came within 10 ms (frames that change nothing give no sample)
  *   latreset   clear the latency samples
  *   adc CH MV  set the voltage on ADC channel CH (mV at the pin)
  *   stat       "stat cycle=.. resets=.. crashed=.. rx=.. tx=.. dropped=.. conns=.."
@@ -53,6 +54,7 @@
 #define PENDING_SIZE 8192
 #define OUT_SIZE 65536
 #define LAT_MAX 4096
+#define LAT_WINDOW 160000ULL /* cycles = 10 ms */
 
 static avr_t *avr;
 static int trace; /* HARNESS_TRACE=1: log UART receive and output changes on stderr */
@@ -183,8 +185,10 @@ static void check_outputs(void)
     }
     if (changed && trace) fprintf(stderr, "out %llu\n", (unsigned long long)avr->cycle);
     if (changed && delim_open) {
+        uint64_t d = avr->cycle - last_delim_cycle;
         delim_open = 0;
-        if (lat_n < LAT_MAX) lat[lat_n++] = (uint32_t)(avr->cycle - last_delim_cycle);
+        /* a change more than 10 ms after the last frame was not caused by it (failsafe, slew) */
+        if (d < LAT_WINDOW && lat_n < LAT_MAX) lat[lat_n++] = (uint32_t)d;
     }
 }
 

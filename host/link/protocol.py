@@ -75,7 +75,7 @@ ERROR_TEXT: dict[int, str] = {
     12: "failsafe timeout expired, motors stopped",
 }
 
-BOARDS = {0: "host", 1: "uno", 2: "nanoatmega328", 3: "nanoatmega328old"}
+BOARDS = {0: "sim", 1: "uno", 2: "nanoatmega328", 3: "nanoatmega328old"}
 DRIVERS = {0: "none", 1: "L298N", 2: "TB6612", 3: "dual-PWM"}
 
 
@@ -161,36 +161,83 @@ def unframe(encoded: bytes) -> bytes:
 
 
 class FrameDecoder:
-    """Splits a byte stream at 0x00 delimiters into payloads or :class:`ProtocolError` items.
+    """Streaming receiver, a byte-for-byte port of ``proto_rx_push`` in protocol.c.
 
-    Bounded: bytes beyond ``MAX_ENCODED`` are dropped until the next delimiter. Empty frames
-    (two delimiters in a row) are ignored.
+    ``feed(data)`` yields one item per frame: the payload (``bytes``, CRC stripped) or a
+    :class:`ProtocolError` naming why the frame was discarded. Bounded: at most
+    ``MAX_ENCODED`` bytes are buffered; a longer frame is dropped as OVERSIZE at its delimiter.
+    Empty frames (two delimiters in a row) are ignored, so a sender may prefix 0x00 to resync.
     """
 
     def __init__(self) -> None:
         self._buf = bytearray()
-        self._oversize = False
+        self._code = 0
+        self._left = 0
+        self._nbytes = 0
+        self._error = 0
+        self._crc = 0xFFFF
+
+    def _emit(self, b: int) -> None:
+        if len(self._buf) >= MAX_DECODED:
+            self._error = ErrorCode.OVERSIZE
+            return
+        self._buf.append(b)
+        self._crc = _crc_step(self._crc, b)
+
+    def push(self, b: int) -> Union[bytes, ProtocolError, None]:
+        """Feed one byte; returns a payload, a ProtocolError, or None (frame not complete)."""
+        if b == 0:
+            if self._nbytes == 0:
+                return None
+            self._nbytes = 0
+            err = self._error
+            if not err:
+                if self._left != 0:
+                    err = ErrorCode.COBS
+                elif len(self._buf) < HEADER_LEN + CRC_LEN:
+                    err = ErrorCode.SHORT
+                elif self._crc != 0:
+                    err = ErrorCode.CRC
+            if err:
+                return ProtocolError(ErrorCode(err))
+            return bytes(self._buf[:-CRC_LEN])
+        if self._nbytes == 0:
+            self._buf = bytearray()
+            self._code = self._left = self._error = 0
+            self._crc = 0xFFFF
+        if self._nbytes < 0xFF:
+            self._nbytes += 1
+        if self._error:
+            return None
+        if self._nbytes > MAX_ENCODED:
+            self._error = ErrorCode.OVERSIZE
+            return None
+        if self._left == 0:
+            if self._code not in (0, 0xFF):
+                self._emit(0)
+            self._code = b
+            self._left = b - 1
+        else:
+            self._emit(b)
+            self._left -= 1
+        return None
 
     def feed(self, data: bytes) -> Iterator[Union[bytes, ProtocolError]]:
         for b in data:
-            if b != 0:
-                if len(self._buf) < MAX_ENCODED:
-                    self._buf.append(b)
-                else:
-                    self._oversize = True
-                continue
-            if not self._buf and not self._oversize:
-                continue
-            encoded, oversize = bytes(self._buf), self._oversize
-            self._buf.clear()
-            self._oversize = False
-            if oversize:
-                yield ProtocolError(ErrorCode.OVERSIZE)
-                continue
-            try:
-                yield unframe(encoded)
-            except ProtocolError as exc:
-                yield exc
+            item = self.push(b)
+            if item is not None:
+                yield item
+
+
+def _make_crc_table() -> list[int]:
+    return [crc16_ccitt_false(bytes([i]), 0) for i in range(256)]
+
+
+_CRC_TABLE = _make_crc_table()
+
+
+def _crc_step(crc: int, b: int) -> int:
+    return ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]
 
 
 # ------------------------------------------------------------------------- messages
