@@ -277,13 +277,21 @@ class FirmwareModel:
         self._last_in_t = -math.inf
         self._last_out_t = -math.inf
         self._event_t = clock.now_s()
-        self.transport = _ModelTransport(self)
+        self._transport = _ModelTransport(self)
         self.resets = 0
         self._battery_mv = int(round(self.config.battery_v * 1000))
         self._boot(clock.now_s(), RESET_PORF)
         clock.on_advance(self._advance)
 
     # ------------------------------------------------------------------ public
+    @property
+    def transport(self) -> _ModelTransport:
+        """The host end of the wire; after it was closed, a new one (the host restarted)."""
+        if self._transport.closed:
+            self._to_host.clear()
+            self._transport = _ModelTransport(self)
+        return self._transport
+
     def motor_duty(self) -> tuple[float, float]:
         """(right, left) in [-1, 1] as the H-bridge sees it: after limit, slew, 8-bit PWM."""
         if not self._running:

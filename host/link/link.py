@@ -128,6 +128,8 @@ class ProtocolLink:
         self._write_lock = threading.Lock()
         self._replies: Deque[P.Message] = collections.deque(maxlen=64)
         self._telemetry: Optional[Telemetry] = None
+        #: the last telemetry reports, oldest first (for logs and tests)
+        self.telemetry_log: Deque[Telemetry] = collections.deque(maxlen=512)
         self._info: Optional[P.Info] = None
         self._link_info: Optional[LinkInfo] = None
         self._seq = 0
@@ -398,6 +400,7 @@ class ProtocolLink:
                     "reset_cause": body.reset_cause,
                 },
             )
+            self.telemetry_log.append(self._telemetry)
             return
         if msg.type == P.MsgType.INFO:
             info = P.Info.unpack(msg.body)
