@@ -1,0 +1,113 @@
+"""The real firmware in simavr: pins per motor driver, command-to-PWM latency, a threaded link on
+the free-running simulator (socket://), reconnection with backoff after the connection drops."""
+
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+from host.clock import VirtualClock, WallClock
+from host.interfaces import FirmwareState, WheelDuty
+from host.link import LinkConfig, ProtocolLink, open_link
+
+pytestmark = pytest.mark.avr
+BUILD = Path(__file__).resolve().parents[2] / "firmware/build"
+Q = 1.0 / 128
+
+
+def _lockstep(env: str):
+    from sim.avr import AvrFirmware
+
+    clock = VirtualClock()
+    fw = AvrFirmware(BUILD / env / "firmware.elf", clock)
+    link = ProtocolLink(fw.transport, LinkConfig(), clock)
+    return clock, fw, link
+
+
+@pytest.mark.parametrize("env", ["uno", "uno_tb6612", "uno_dualpwm"])
+def test_pwm_command_changes_the_pins(built_firmware, env):
+    clock, fw, link = _lockstep(env)
+    try:
+        link.connect()
+        regs0 = fw.regs()
+        assert fw.motor_duty() == (0.0, 0.0)
+        link.arm()
+        link.send_duty(WheelDuty(0.6, -0.3))
+        clock.sleep_until(clock.now_s() + 0.01)
+        r, l = fw.motor_duty()
+        assert abs(r - 0.6) <= Q and abs(l + 0.3) <= Q, (env, r, l)
+        regs = fw.regs()
+        if env == "uno":  # L298N: ENA = OC0B (D5), IN1 = D7, IN2 = D8 (PB0); ENB = OC0A, IN3 = D9, IN4 = D10
+            assert regs["OCR0B"] == 153 and regs["OCR0A"] == 76
+            assert regs["TCCR0A"] & 0xA0 == 0xA0 and not regs0["TCCR0A"] & 0xA0
+            assert regs["PORTD"] >> 7 & 1 == 1 and regs["PORTB"] & 1 == 0  # right forward
+            assert regs["PORTB"] >> 1 & 1 == 0 and regs["PORTB"] >> 2 & 1 == 1  # left reverse
+        if env == "uno_tb6612":
+            assert regs["PORTD"] >> 4 & 1 == 1  # STBY high when armed
+            link.stop()
+            clock.sleep_until(clock.now_s() + 0.01)
+            assert fw.regs()["PORTD"] >> 4 & 1 == 0 and fw.motor_duty() == (0.0, 0.0)
+        if env == "uno_dualpwm":  # right fwd OC0B, left rev OC1B
+            assert regs["OCR0B"] == 153 and regs["OCR1B"] == 76 and regs["TCCR1A"] & 0x20
+    finally:
+        link.close()
+        fw.close()
+
+
+def test_command_to_pwm_latency_in_cycles(built_firmware):
+    clock, fw, link = _lockstep("uno")
+    try:
+        link.connect()
+        link.arm()
+        fw.reset_latency()
+        for i in range(60):
+            link.send_duty(WheelDuty(0.2 + 0.01 * (i % 7), -0.2))
+            clock.sleep_until(clock.now_s() + 0.004)
+        n, med, mx = fw.latency_cycles()
+        assert n >= 50
+        assert med <= 2000, (n, med, mx)  # goal: <= 2000 cycles (125 us at 16 MHz)
+    finally:
+        link.close()
+        fw.close()
+
+
+def test_threaded_link_on_free_running_sim_and_reconnect(built_firmware):
+    from sim.avr import AvrFirmware
+
+    fw = AvrFirmware(BUILD / "uno/firmware.elf", None, realtime=True)
+    link = None
+    try:
+        link = open_link(fw.port_url, LinkConfig(reply_timeout_s=0.5), WallClock())
+        link.arm()
+        for _ in range(20):
+            link.send_duty(WheelDuty(0.5, 0.5))
+            time.sleep(0.01)
+        assert abs(fw.motor_duty()[0] - 0.5) <= Q
+        assert link.ping() < 0.25
+        tel = link.latest_telemetry()
+        assert tel is not None and tel.state == FirmwareState.ARMED
+        # another client takes the UART (the harness keeps the newest): our connection drops
+        thief = socket.create_connection(("127.0.0.1", fw.port))
+        time.sleep(0.3)
+        thief.close()
+        deadline = time.monotonic() + 5
+        while link.stats()["reconnects"] == 0 and time.monotonic() < deadline:
+            link.send_duty(WheelDuty(0.5, 0.5))
+            time.sleep(0.05)
+        assert link.stats()["reconnects"] >= 1
+        link.arm()  # after a reconnect the robot is disarmed until the host arms it again
+        for _ in range(10):
+            link.send_duty(WheelDuty(-0.5, 0.5))
+            time.sleep(0.01)
+        r, l = fw.motor_duty()
+        assert abs(r + 0.5) <= Q and abs(l - 0.5) <= Q
+        assert fw.stat()["resets"] == 0
+    finally:
+        if link is not None:
+            link.close()
+        time.sleep(0.05)
+        assert fw.motor_duty() == (0.0, 0.0)  # close() sent STOP
+        fw.close()
