@@ -119,7 +119,7 @@ class FwCore:
             return
         mtype, seq = p[0], p[1] | (p[2] << 8)
         body = p[3:]
-        self.rx_ok = self._sat(self.rx_ok)
+        self.rx_ok = (self.rx_ok + 1) & U16  # wraps: the host uses differences
         if not P.MsgType.HELLO <= mtype <= P.MsgType.PING:
             self._nak(mtype, seq, P.ErrorCode.UNKNOWN_TYPE)
             return

@@ -287,9 +287,10 @@ static int handle_command(char *cmd)
         if (ch >= 0 && ch < 8) avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0 + ch), (uint32_t)mv);
         fprintf(ctl, "ok\n");
     } else if (strcmp(cmd, "stat") == 0) {
-        fprintf(ctl, "stat cycle=%llu resets=%d crashed=%d rx=%lld tx=%lld dropped=%lld conns=%d pending=%zu\n",
+        fprintf(ctl, "stat cycle=%llu resets=%d crashed=%d rx=%lld tx=%lld dropped=%lld conns=%d pending=%zu "
+                     "cycles_per_byte=%llu\n",
                (unsigned long long)avr->cycle, resets, crashed, conn_rx_total, conn_tx_total, dropped, conns,
-               pend_len);
+               pend_len, (unsigned long long)uart0->cycles_per_byte);
     } else if (strcmp(cmd, "quit") == 0) {
         return -1;
     } else {

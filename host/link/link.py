@@ -241,20 +241,24 @@ class ProtocolLink:
         """The last INFO received (versions, board, driver, active configuration)."""
         return self._info
 
-    def ping(self) -> float:
-        """One PING/PONG round trip; returns the round-trip time in seconds (raises on timeout)."""
+    def ping(self, timeout_s: Optional[float] = None) -> float:
+        """One PING/PONG round trip; returns the round-trip time in seconds (raises on timeout).
+
+        The firmware handles frames in order, so a PONG also proves that everything sent
+        before the PING was processed (a barrier). ``timeout_s`` overrides the reply timeout."""
         self._token = (self._token + 1) & 0xFFFFFFFF
         token = self._token
+        timeout = self.config.reply_timeout_s if timeout_s is None else timeout_s
         for _ in range(max(1, self.config.retries)):
             seq = self._next_seq()
             t0 = self._now_for_rtt()
             self._send(P.ping(seq, token))
-            msg = self._wait(lambda m, s=seq: m.seq == s and m.type == P.MsgType.PONG, self.config.reply_timeout_s)
+            msg = self._wait(lambda m, s=seq: m.seq == s and m.type == P.MsgType.PONG, timeout)
             if msg is not None:
                 rtt = self._now_for_rtt() - t0
                 self._rtt_ms.append(rtt * 1000.0)
                 return rtt
-        raise LinkFailure(f"{self.port_name}: no PONG within {self.config.reply_timeout_s} s "
+        raise LinkFailure(f"{self.port_name}: no PONG within {timeout:g} s "
                           f"({self.config.retries} tries)")
 
     def request_telemetry(self) -> Optional[Telemetry]:

@@ -156,7 +156,7 @@ void fw_core_on_frame(fw_core_t *c, const uint8_t *p, uint8_t len, uint32_t now_
     seq = proto_get_u16(p + 1);
     body = p + PROTO_HEADER_LEN;
     blen = (uint8_t)(len - PROTO_HEADER_LEN);
-    sat_inc(&c->rx_ok);
+    c->rx_ok++; /* wraps: the host uses differences */
     if (type < MSG_HELLO || type > MSG_PING) {
         send_nak(c, type, seq, PROTO_ERR_UNKNOWN_TYPE);
         return;
