@@ -32,9 +32,12 @@ class VirtualClock:
     the software camera renders and the simulated firmware runs its timers.
     """
 
-    def __init__(self, start_s: float = 0.0) -> None:
+    def __init__(self, start_s: float = 0.0, max_step_s: float | None = None) -> None:
         self._t = float(start_s)
         self._hooks: list[AdvanceHook] = []
+        # long sleeps are cut into steps, so that (say) a firmware registered before the plant
+        # switches its outputs within one step of a command, not one control period later
+        self.max_step_s = max_step_s
 
     def on_advance(self, hook: AdvanceHook) -> None:
         self._hooks.append(hook)
@@ -43,8 +46,9 @@ class VirtualClock:
         return self._t
 
     def sleep_until(self, t_s: float) -> None:
-        if t_s <= self._t:
-            return
-        t_from, self._t = self._t, float(t_s)
-        for hook in self._hooks:
-            hook(t_from, self._t)
+        target = float(t_s)
+        while self._t < target:
+            step_end = target if self.max_step_s is None else min(target, self._t + self.max_step_s)
+            t_from, self._t = self._t, step_end
+            for hook in self._hooks:
+                hook(t_from, self._t)

@@ -83,6 +83,7 @@ class LoopConfig:
     max_speed_m_s: float = 1e9  # |v̂| above this → zero duty
     resume_after_frames: int = 5  # good measurements in a row before moving again
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
+    telemetry_timeout_s: float = 0.2  # no telemetry this long → the link is lost (hold, report)
 
 
 class ControlLoop:
@@ -111,14 +112,15 @@ class ControlLoop:
         self.accepted_in_a_row = accepted_in_a_row
         self.arrival_wall_fn = arrival_wall_fn  # perf_counter when the newest frame arrived
         self._seen_valid = False
+        self._rearmed_at = -math.inf
         self._ref_t = 0.0  # reference time: advances only while the robot is driven
         self._last_t: float | None = None
         self.rows: list[list[float]] = []
         self.host_ms: list[float] = []  # wall time from tick to command written
         self.tick_times: list[float] = []
         self.stop_reason = "completed"
-        self.events: dict[str, int] = {"tracking_lost": 0, "link_not_armed": 0, "speed_limit": 0,
-                                       "rearmed": 0}
+        self.events: dict[str, int] = {"tracking_lost": 0, "link_lost": 0, "link_not_armed": 0,
+                                       "speed_limit": 0, "rearmed": 0}
         self._holding = False  # motion held (tracking lost / link not armed / speed)
         self._hold_reason = ""
 
@@ -163,16 +165,24 @@ class ControlLoop:
     def _hold(self, t: float, reason: str) -> None:
         if not self._holding or reason != self._hold_reason:
             self.run_log.event(t, f"motion held: {reason}")
-            log.warning("motion held at t=%.2f s: %s", t, reason)
+            level = logging.INFO if reason == "waiting for the first pose" else logging.WARNING
+            log.log(level, "motion held at t=%.2f s: %s", t, reason)
         self._holding, self._hold_reason = True, reason
 
     def _may_move(self, t: float, est: StateEstimate, telemetry) -> bool:
         cfg = self.config
+        if telemetry is not None and self.clock.now_s() - telemetry.receive_time_s > cfg.telemetry_timeout_s:
+            if self._hold_reason != "link lost":
+                self.events["link_lost"] += 1
+            self._hold(t, "link lost")  # the firmware's failsafe stops the motors by itself
+            return False
         if telemetry is not None and telemetry.state != FirmwareState.ARMED:
             if self._hold_reason != "firmware not armed":
                 self.events["link_not_armed"] += 1
             self._hold(t, "firmware not armed")
-            if self.rearm is not None and self.rearm():
+            # re-arm once per fresh telemetry: the report after an ARM tells whether it took
+            if self.rearm is not None and telemetry.receive_time_s > self._rearmed_at and self.rearm():
+                self._rearmed_at = self.clock.now_s()
                 self.events["rearmed"] += 1
                 self.run_log.event(t, "re-armed")
             return False
@@ -200,7 +210,7 @@ class ControlLoop:
         """One control instant; False ends the run."""
         wall_start = time.perf_counter()
         cfg = self.config
-        est = self.estimator.estimate(t)
+        est = self.estimator.estimate(t + t0)  # the estimator works in clock time, like the frames
         telemetry = self.link.latest_telemetry()
         if telemetry is not None:
             self.actuation.set_supply_voltage(telemetry.battery_v)
@@ -228,7 +238,7 @@ class ControlLoop:
             s[: len(out.sliding_variable)] = out.sliding_variable.tolist()
             k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
         self.link.send_duty(duty)
-        self.estimator.command_sent(t, np.array([duty.right, duty.left]))
+        self.estimator.command_sent(t + t0, np.array([duty.right, duty.left]))
         # host latency: from the frame's arrival (or the tick) to the command written
         arrival = self.arrival_wall_fn() if self.arrival_wall_fn else None
         start = arrival if arrival is not None and arrival >= wall_start - 1.0 else wall_start

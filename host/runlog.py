@@ -50,6 +50,7 @@ class RunLog:
         # one %-format per row: 4x faster than csv.writer on floats (bench control measures it)
         self._row_format = ",".join(["%.9g"] * len(STEP_COLUMNS)) + "\n"
         self.rows = 0
+        (self.folder / "events.log").write_text("", encoding="utf-8")  # a reused folder starts afresh
         self._flushed_at = time.monotonic()
 
     def step(self, values: Sequence[float]) -> None:

@@ -81,3 +81,37 @@ class FaultyCamera:
 
 
 __all__ = ["FaultSchedule", "FaultyCamera", "KINDS"]
+
+
+class CuttableTransport:
+    """Wraps the simulated firmware's transport: silent in both directions during ``link_cut``."""
+
+    def __init__(self, inner, schedule: FaultSchedule, clock) -> None:
+        self.inner, self.schedule, self.clock = inner, schedule, clock
+        self.bytes_lost = 0
+
+    def _cut(self) -> bool:
+        return self.schedule.active("link_cut", self.clock.now_s())
+
+    def write(self, data: bytes) -> int:
+        if self._cut():
+            self.bytes_lost += len(data)
+            return len(data)
+        return self.inner.write(data)
+
+    def read(self, size: int = 1) -> bytes:
+        data = self.inner.read(size)
+        if self._cut():
+            self.bytes_lost += len(data)
+            return b""
+        return data
+
+    @property
+    def in_waiting(self) -> int:
+        return self.inner.in_waiting
+
+    def reset_input_buffer(self) -> None:
+        self.inner.reset_input_buffer()
+
+    def close(self) -> None:
+        self.inner.close()

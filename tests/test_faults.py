@@ -61,3 +61,41 @@ def test_marker_occlusion_stops_without_jumping_then_recovers(host_cli, tmp_path
 def test_bad_fault_spec_is_one_line(host_cli):
     r = host_cli("run", "--sim", "--fault", "meteor@3-4")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "bad fault" in r.stderr
+
+
+def _true_speed(cols):
+    return np.hypot(np.diff(cols["x_true_m"]), np.diff(cols["y_true_m"])) / np.diff(cols["t_s"])
+
+
+@pytest.mark.slow
+def test_link_cut_failsafe_stops_the_robot_then_rearms(host_cli, tmp_path):
+    summary, cols, events = _run(host_cli, tmp_path, "link_cut@8-9")
+    t = cols["t_s"][1:]
+    speed = _true_speed(cols)
+    assert np.median(speed[(t > 7) & (t < 8)]) > 0.15  # driving before the cut
+    # the firmware's own failsafe (250 ms) stops the motors while the host still sends
+    assert np.max(speed[(t > 8.45) & (t < 9.0)]) < 0.02
+    assert summary["safety_events"]["link_lost"] == 1
+    assert summary["safety_events"]["rearmed"] == 1
+    assert "motion held: link lost" in events and "re-armed" in events
+    late = cols["t_s"] > 13
+    err = np.hypot(cols["x_ref_m"] - cols["x_true_m"], cols["y_ref_m"] - cols["y_true_m"])
+    assert np.sqrt(np.mean(err[late] ** 2)) < 0.01
+    assert summary["steps"] == len(cols["t_s"])
+
+
+@pytest.mark.slow
+def test_board_reset_mid_run_comes_back_disarmed_then_rearms(host_cli, tmp_path):
+    summary, cols, events = _run(host_cli, tmp_path, "board_reset@8")
+    assert summary["safety_events"]["link_not_armed"] == 1 and summary["safety_events"]["rearmed"] == 1
+    t = cols["t_s"]
+    after = (t > 8.0) & (t < 8.2)
+    assert np.any(cols["armed"][after] == 0)  # telemetry said DISARMED after the reset
+    late = t > 12
+    err = np.hypot(cols["x_ref_m"] - cols["x_true_m"], cols["y_ref_m"] - cols["y_true_m"])
+    assert np.sqrt(np.mean(err[late] ** 2)) < 0.01
+
+
+def test_link_faults_need_a_firmware(host_cli):
+    r = host_cli("run", "--sim", "--firmware", "ideal", "--fault", "link_cut@1-2", "--duration", "3")
+    assert r.returncode == 2 and "need a firmware" in r.stderr

@@ -60,29 +60,33 @@ def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
     return EstimatorConfig(**{k: float(v) if isinstance(v, (int, float)) else v for k, v in scenario.estimator.items()})
 
 
+FIRMWARES = ("ideal", "model", "avr")
+
+
 def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,
                 feedback: str, seed: int, fault_specs: list[str] | None = None,
-                host_actuator: Actuator | None = None) -> LoopEnds:
+                host_actuator: Actuator | None = None, firmware: str | None = None) -> LoopEnds:
     """The sim's ends. ``host_actuator`` is the host's drive model (a fitted motor file);
-    the plant always runs the profile's true one."""
+    the plant always runs the profile's true one. ``firmware``: ``ideal`` (the paper's
+    ideal drive), ``model`` (the in-process firmware, same bytes as the real one) or
+    ``avr`` (the real firmware in simavr); default: the scenario's."""
     from host.clock import VirtualClock
-    from sim.direct_drive import DirectDrive
     from sim.faults import FaultSchedule
     from sim.world import SimWorld, WorldConfig
 
     faults = FaultSchedule.parse(list(scenario.sim.get("faults", [])) + list(fault_specs or []))
-
-    clock = VirtualClock()
     world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=seed)
-    drive = DirectDrive()
-    world = SimWorld(profile, world_cfg, clock, drive)
-    drive.connect()
-    drive.arm()  # the simulated robot hurts no one: armed without a prompt
-    described: dict[str, Any] = {"world": world_cfg, "link": "ideal in-process drive",
+    # the clock moves in plant steps, so a firmware (registered first) acts within one step
+    clock = VirtualClock(max_step_s=world_cfg.plant_step_s)
+    firmware = firmware or scenario.sim.get("firmware", "ideal")
+    link, motor_output, described_link, closers, rearm = _attach_firmware(firmware, clock, faults)
+    world = SimWorld(profile, world_cfg, clock, motor_output)
+    described: dict[str, Any] = {"world": world_cfg, "link": described_link,
                                  "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}
     ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
-                    StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), drive,
-                    truth_fn=world.plant.pose_at, described=described, world=world)
+                    StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), link,
+                    truth_fn=world.plant.pose_at, rearm=rearm, described=described, world=world,
+                    closers=closers)
     if feedback == "vision":
         _add_software_camera(ends, scenario, profile, gains, clock, world, seed, faults,
                              host_actuator or profile.actuator)
@@ -91,6 +95,81 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
 
         raise CliError("camera faults need --feedback vision")
     return ends
+
+
+def _attach_firmware(kind: str, clock, faults):
+    """(link, motor output, description, closers, rearm) for one of :data:`FIRMWARES`."""
+    from host.cli import CliError
+
+    if kind not in FIRMWARES:
+        raise CliError(f"unknown firmware '{kind}' (choose one of: {', '.join(FIRMWARES)})")
+    if kind == "ideal":
+        from sim.direct_drive import DirectDrive
+
+        if faults.windows.get("link_cut") or faults.windows.get("board_reset"):
+            raise CliError("link faults need a firmware: add --firmware model (or avr)")
+        drive = DirectDrive()
+        drive.connect()
+        drive.arm()  # the simulated robot hurts no one: armed without a prompt
+        return drive, drive, "ideal in-process drive (no firmware)", [], None
+
+    from host.link import LinkConfig, ProtocolLink
+    from sim.faults import CuttableTransport
+
+    if kind == "model":
+        from sim.firmware_model import FirmwareModel
+
+        fw = FirmwareModel(clock)
+        described, closers = "in-process firmware model over protocol v1", []
+    else:
+        from sim.avr import AvrError, AvrFirmware
+
+        try:
+            fw = AvrFirmware(clock=clock)
+        except AvrError as exc:
+            raise CliError(f"--firmware avr: {exc}") from None
+        described, closers = f"real firmware in simavr ({fw.elf_path})", [fw.close]
+    transport = CuttableTransport(fw.transport, faults, clock) if faults.windows.get("link_cut") else fw.transport
+    link = ProtocolLink(transport, LinkConfig(), clock, threaded=False, port_name=f"sim-{kind}")
+    for t_reset, _ in faults.windows.get("board_reset", ()):
+        if not hasattr(fw, "reset"):
+            raise CliError(f"board_reset is not supported with --firmware {kind}")
+        _at_time(clock, t_reset, fw.reset)
+    link.connect()
+    link.arm()  # the simulated robot hurts no one: armed without a prompt
+    closers.append(link.close)  # closed in reverse: the link (STOP) before the firmware
+    return link, fw, described, closers, _rearm_policy(link)
+
+
+def _rearm_policy(link) -> Callable[[], bool]:
+    """Re-arm after a failsafe or a firmware restart (the sim's equivalent of ``--yes``)."""
+    from host.interfaces import LinkError
+
+    seen_resets = [link.stats()["firmware_resets"]]
+
+    def rearm() -> bool:
+        try:
+            resets = link.stats()["firmware_resets"]
+            if resets != seen_resets[0]:
+                link.resync()  # a restarted firmware has its default configuration
+                seen_resets[0] = resets
+            link.arm()
+            return True
+        except (LinkError, OSError):
+            return False
+
+    return rearm
+
+
+def _at_time(clock, t_s: float, action: Callable[[], None]) -> None:
+    done = [False]
+
+    def hook(t_from: float, t_to: float) -> None:
+        if not done[0] and t_from < t_s <= t_to:
+            done[0] = True
+            action()
+
+    clock.on_advance(hook)
 
 
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,

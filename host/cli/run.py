@@ -35,6 +35,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm without asking (bench)")
+    p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
     return p
@@ -86,7 +87,8 @@ def _run_sim(args: argparse.Namespace) -> int:
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
     # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
     host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
-    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator)
+    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
+                       args.firmware)
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,

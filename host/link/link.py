@@ -236,6 +236,13 @@ class ProtocolLink:
                 pass
 
     # ------------------------------------------------------------------ extras
+    def resync(self) -> LinkInfo:
+        """Redo the handshake (banner, version, configuration; disarmed): after the firmware
+        restarted, its configuration is back to the defaults."""
+        with self._lock:
+            self._link_info = None
+        return self.connect()
+
     @property
     def info(self) -> Optional[P.Info]:
         """The last INFO received (versions, board, driver, active configuration)."""

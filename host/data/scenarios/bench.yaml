@@ -23,3 +23,4 @@ sim:
   start_pose: [0.3, -0.1, 1.5708]
   disturbance: none
   plant_step_s: 0.005
+  firmware: model          # the in-process firmware: real protocol bytes, failsafe, 8-bit PWM
