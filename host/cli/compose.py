@@ -212,3 +212,155 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
 
     ends.summary_extras = extras
     ends.closers.append(camera.close)
+
+
+# ------------------------------------------------------------------------------ the bench
+CALIBRATION_FILES = {
+    "camera.yaml": "host calibrate intrinsics … -o DIR/camera.yaml",
+    "floor.yaml": "host calibrate floor … -o DIR/floor.yaml",
+    "markers.yaml": "host calibrate colour --markers … -o DIR/markers.yaml",
+}
+OPTIONAL_FILES = ("motor.yaml", "capture.yaml")  # host calibrate motor; camera settings
+
+
+class RealTimeReplay:
+    """A recorded video or image sequence played back like a live camera, on the wall clock.
+
+    Frames are released at their own timestamps and stamped on the loop clock, so the bench
+    path (threads, failsafe, latency) runs exactly as with a webcam: the replay tests use it.
+    """
+
+    def __init__(self, source, clock: Clock, capture_delay_s: float) -> None:
+        self.source, self.clock, self.capture_delay_s = source, clock, capture_delay_s
+        self._t0: float | None = None
+        self._pending = None  # the next frame, until its release time
+
+    def read(self, timeout_s: float = 1.0):
+        from host.interfaces import Frame
+
+        if self._pending is None:
+            self._pending = self.source.read(timeout_s)  # raises EndOfStream at the end
+            if self._pending is None:
+                return None
+            if self._t0 is None:
+                self._t0 = self.clock.now_s() - self._pending.capture_time_s
+        frame = self._pending
+        release = self._t0 + frame.capture_time_s + self.capture_delay_s
+        wait = release - self.clock.now_s()
+        if wait > timeout_s:
+            self.clock.sleep_until(self.clock.now_s() + max(0.0, timeout_s))
+            return None
+        self.clock.sleep_until(release)
+        self._pending = None
+        return Frame(frame.image, self._t0 + frame.capture_time_s, frame.index, self.clock.now_s(), frame.truth)
+
+    def close(self) -> None:
+        self.source.close()
+
+
+def _bench_files(folder: Path) -> dict[str, Path]:
+    from host.cli import CliError
+
+    if not folder.is_dir():
+        raise CliError(f"calibration folder '{folder}' not found: make it with the 'host calibrate' commands "
+                       "(docs/calibration.md), or pass --calibration DIR")
+    files = {}
+    for name, how in CALIBRATION_FILES.items():
+        path = folder / name
+        if not path.is_file():
+            raise CliError(f"'{path}' is missing: make it with '{how}'")
+        files[name] = path
+    for name in OPTIONAL_FILES:
+        if (folder / name).is_file():
+            files[name] = folder / name
+    return files
+
+
+def _capture_config(path: Path | None):
+    from host.config import from_mapping, load_yaml
+    from host.vision.sources import CameraSourceConfig
+
+    if path is None:
+        return CameraSourceConfig()
+    data = {k: v for k, v in load_yaml(path).items() if k not in ("format", "version")}
+    return from_mapping(CameraSourceConfig, data, str(path))
+
+
+def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: Scenario,
+                  profile: RobotProfile, gains: GainSet, host_actuator: Actuator,
+                  confirm: Callable[[str], bool]) -> LoopEnds:
+    """The bench: a camera (device, stream, or a recording replayed in real time), the
+    calibration files, and the firmware on a serial port or socket:// URL.
+
+    ``confirm(question)`` asks the user (or answers yes for ``--yes``): arming, re-arming.
+    """
+    from host.clock import WallClock
+    from host.interfaces import LinkError
+    from host.link import LinkConfig, open_link
+    from host.loop import FramePacer
+    from host.vision.localiser import load_localiser
+    from host.vision.sources import open_camera
+    from host.vision_feed import VisionFeed
+
+    files = _bench_files(Path(calibration_dir))
+    localiser = load_localiser(files["camera.yaml"], files["floor.yaml"], files["markers.yaml"])
+    capture = _capture_config(files.get("capture.yaml"))
+    clock = WallClock()
+    live = camera_spec.isdigit() or "://" in camera_spec
+    camera = open_camera(camera_spec, capture, clock)
+    if not live:
+        camera = RealTimeReplay(camera, clock, capture.capture_delay_s)
+    closers: list[Callable[[], None]] = [camera.close]
+    try:
+        link = open_link(port, LinkConfig(), clock, threaded=True)
+    except BaseException:
+        camera.close()
+        raise
+    closers.append(link.close)
+    info = link.connect()
+    robot = localiser.markers.robots[0].name if hasattr(localiser, "markers") else "robot"
+    feed = VisionFeed(camera, localiser.measure, robot)
+    model = LinearInputModel(host_actuator, profile.geometry, nominal_inertia_nu(gains, profile.geometry.com_offset_m))
+    estimator = VisionEstimator(model, profile.geometry.com_offset_m, estimator_config(scenario, 0.0), feed.poll)
+    if not confirm(f"firmware {info.firmware_version} on {port} ({info.board}), failsafe "
+                   f"{info.failsafe_timeout_ms} ms. Arm the motors and start?"):
+        for fn in reversed(closers):
+            fn()
+        from host.cli import CliError
+
+        raise CliError("not armed: nothing moved (answer y, or pass --yes)")
+    link.arm()
+    seen_resets = [link.stats()["firmware_resets"]]
+
+    def rearm() -> bool:
+        if not confirm("the firmware stopped the motors (failsafe or restart). Re-arm?"):
+            return False
+        try:
+            if link.stats()["firmware_resets"] != seen_resets[0]:
+                link.resync()
+                seen_resets[0] = link.stats()["firmware_resets"]
+            link.arm()
+            return True
+        except (LinkError, OSError):
+            return False
+
+    ends = LoopEnds(clock, FramePacer(feed.wait_frame), estimator, link, rearm=rearm, closers=closers,
+                    feed=feed, described={"camera": camera_spec, "port": port, "firmware": info.firmware_version,
+                                          "calibration": {k: str(v) for k, v in files.items()}})
+    ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
+    ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
+    ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
+
+    def extras() -> dict[str, Any]:
+        st = feed.stats
+        proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
+        return {"frames": st.frames, "frames_dropped": st.dropped, "frames_not_found": st.not_found,
+                "vision_ms_p50": float(np.percentile(proc, 50)), "vision_ms_p99": float(np.percentile(proc, 99)),
+                "estimator": dict(estimator.stats), "link": _plain_stats(link.stats())}
+
+    ends.summary_extras = extras
+    return ends
+
+
+def _plain_stats(stats: dict[str, Any]) -> dict[str, Any]:
+    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in stats.items()}

@@ -34,7 +34,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
-    p.add_argument("--yes", action="store_true", help="arm without asking (bench)")
+    p.add_argument("--yes", action="store_true", help="arm (and re-arm) without asking (bench)")
+    p.add_argument("--calibration", default=".", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml]")
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
@@ -51,18 +53,40 @@ def _sigterm_as_interrupt() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+def _confirm_with(args: argparse.Namespace):
+    """Ask on the terminal, or answer yes for ``--yes``; without a terminal, no."""
+    import sys
+
+    def confirm(question: str) -> bool:
+        if args.yes:
+            return True
+        if not sys.stdin.isatty():
+            print(f"{question} [no terminal to ask: pass --yes to arm]", file=sys.stderr)
+            return False
+        return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+
+    return confirm
+
+
 def run(args: argparse.Namespace) -> int:
     _sigterm_as_interrupt()
-    if not args.sim:
-        if not args.camera or not args.port:
-            raise CliError("the bench needs --camera and --port (or use --sim)")
-        raise CliError("bench runs need the vision and firmware parts, which this version lacks")
-    return _run_sim(args)
+    if args.sim:
+        if args.camera or args.port:
+            raise CliError("--sim replaces --camera and --port: give one or the other")
+        return _run(args)
+    if not args.camera or not args.port:
+        raise CliError("the bench needs --camera and --port (or use --sim)")
+    for opt in ("fault", "firmware"):
+        if getattr(args, opt):
+            raise CliError(f"--{opt} is a sim option")
+    if args.feedback == "state":
+        raise CliError("--feedback state needs the simulator's true state: the bench uses the camera")
+    return _run(args)
 
 
-def _run_sim(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace) -> int:
     from host.actuation import Actuation
-    from host.cli.compose import compose_sim
+    from host.cli.compose import compose_sim  # noqa: F401 (the sim is composed only for --sim)
     from host.control import load_gains, make_controller
     from host.loop import ControlLoop, LoopConfig
     from host.model import load_motor_fit, load_profile
@@ -87,8 +111,15 @@ def _run_sim(args: argparse.Namespace) -> int:
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
     # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
     host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
-    ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
-                       args.firmware)
+    if args.sim:
+        ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
+                           args.firmware)
+    else:
+        from host.cli.compose import compose_bench
+
+        feedback = "vision"
+        ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, host_actuator,
+                             _confirm_with(args))
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
