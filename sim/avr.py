@@ -73,6 +73,7 @@ class _LockstepTransport:
     def __init__(self, port: int) -> None:
         self._sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.local_port = self._sock.getsockname()[1]  # the harness identifies us by it
         self.written = 0
         self.received = 0
         self._buf = bytearray()
@@ -199,8 +200,10 @@ class AvrFirmware:
     def run_until_cycle(self, cycle: int) -> None:
         """Lockstep: run the AVR until ``cycle`` (after all bytes written so far have arrived)."""
         tr = self._transport
-        need = tr.written if tr is not None and not tr.closed else -1
-        reply = self._cmd(f"run {cycle} {need}").split()
+        if tr is not None and not tr.closed:
+            reply = self._cmd(f"run {cycle} {tr.written} {tr.local_port}").split()
+        else:
+            reply = self._cmd(f"run {cycle} -1").split()
         if reply[0] != "ok":
             raise AvrError(f"harness: {' '.join(reply)}")
         self.cycle = int(reply[1])

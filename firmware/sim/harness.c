@@ -10,8 +10,9 @@
  * flow control), so the wire is as fast as a real 115200 baud line in simulated time.
  *
  * Control channel: line commands on stdin, one reply line each on stdout.
- *   run C N    lockstep: wait until N bytes arrived from the current client (N < 0: don't
- *              wait), run until cycle C, send the UART output to the client,
+ *   run C N [P] lockstep: wait until the client whose local port is P (if given) is the
+ *              current one and N bytes arrived from it (N < 0: don't wait), run until
+ *              cycle C, send the UART output to the client,
  *              reply "ok CYCLE TX_TOTAL" (TX_TOTAL: bytes sent to the current client)
  *   regs       "regs CYCLE HEX" with the data space 0x20..0xFF (I/O registers: PORTx, OCRxx...)
  *   lat        "lat N MEDIAN MAX" command-to-output latency in cycles: from the cycle the UART
@@ -69,6 +70,7 @@ static size_t out_len;
 static int uart_xoff;
 static long long conn_rx_total, conn_tx_total, dropped;
 static int conns, resets, crashed;
+static int client_port; /* peer port of the current client: identifies the connection */
 static uint64_t last_delim_cycle, last_raise_time;
 static int delim_open;
 static uint32_t lat[LAT_MAX];
@@ -144,9 +146,12 @@ static void feed_uart(void)
 
 static void accept_client(void)
 {
-    int fd = accept(listen_fd, NULL, NULL);
+    struct sockaddr_in peer;
+    socklen_t plen = sizeof peer;
+    int fd = accept(listen_fd, (struct sockaddr *)&peer, &plen);
     int one = 1;
     if (fd < 0) return;
+    client_port = ntohs(peer.sin_port);
     if (client_fd >= 0) close(client_fd); /* newest client wins */
     client_fd = fd;
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
@@ -167,6 +172,8 @@ static void read_client(void)
         if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) {
             close(client_fd);
             client_fd = -1;
+            client_port = 0;
+            conn_rx_total = conn_tx_total = 0;
             return;
         }
         if (n < 0) return;
@@ -231,11 +238,12 @@ static double wall_s(void)
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-/* wait (polling sockets) until the client has sent `need` bytes; gives up after 10 s */
-static void wait_rx(long long need)
+/* wait (polling sockets) until the client with peer port `port` (0: any) is connected and has
+ * sent `need` bytes; gives up after 10 s */
+static void wait_rx(long long need, int port)
 {
     double t0 = wall_s();
-    while (conn_rx_total < need && wall_s() - t0 < 10.0) {
+    while ((conn_rx_total < need || (port > 0 && client_port != port)) && wall_s() - t0 < 10.0) {
         struct pollfd p[2] = {{listen_fd, POLLIN, 0}, {client_fd, POLLIN, 0}};
         int n = poll(p, client_fd >= 0 ? 2 : 1, 100);
         if (n <= 0) continue;
@@ -256,8 +264,9 @@ static int handle_command(char *cmd)
     if (strncmp(cmd, "run ", 4) == 0) {
         unsigned long long c = 0;
         long long need = -1;
-        sscanf(cmd + 4, "%llu %lld", &c, &need);
-        if (need > 0) wait_rx(need);
+        int port = 0;
+        sscanf(cmd + 4, "%llu %lld %d", &c, &need, &port);
+        if (need > 0 || port > 0) wait_rx(need, port);
         read_client();
         run_target = c;
         run_pending = 1;
