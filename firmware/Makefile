@@ -131,7 +131,7 @@ $(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(wildcard lib/*/*.h)
 	clang -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	      -Ilib/protocol -Ilib/fwcore -Iinclude $< $(LIB_SRCS) -o $@
 fuzz: $(FUZZER)
-	@mkdir -p $(BUILD)/fuzz-corpus
+	@$(PYTHON) tools/fuzz_seeds.py lib/protocol/test_vectors.json $(BUILD)/fuzz-corpus
 	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus
 
 # ---- flashing ------------------------------------------------------------------------------

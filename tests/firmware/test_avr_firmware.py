@@ -111,3 +111,74 @@ def test_threaded_link_on_free_running_sim_and_reconnect(built_firmware):
         time.sleep(0.05)
         assert fw.motor_duty() == (0.0, 0.0)  # close() sent STOP
         fw.close()
+
+
+@pytest.mark.parametrize("env,enabled", [("uno", True), ("nanoatmega328old", False)])
+def test_watchdog_configuration(built_firmware, env, enabled):
+    """The watchdog runs (120 ms) except on the old-Nano build, where it would loop the bootloader."""
+    clock, fw, link = _lockstep(env)
+    try:
+        link.connect()
+        wdtcsr = fw.regs()["WDTCSR"]
+        if enabled:
+            assert wdtcsr & 0x08 and wdtcsr & 0x27 == 0x03, hex(wdtcsr)  # WDE, WDP = 011 (128 ms nominal)
+        else:
+            assert not wdtcsr & 0x48, hex(wdtcsr)
+        assert link.info.board == (1 if env == "uno" else 3)
+    finally:
+        link.close()
+        fw.close()
+
+
+SIGTERM_CHILD = r"""
+import sys, time
+sys.path.insert(0, sys.argv[2])
+from host.clock import WallClock
+from host.interfaces import WheelDuty
+from host.link import LinkConfig, open_link, stop_on_sigterm
+link = open_link(sys.argv[1], LinkConfig(failsafe_timeout_ms=5000), WallClock())
+stop_on_sigterm(link)
+try:
+    link.arm()
+    print("driving", flush=True)
+    while True:
+        link.send_duty(WheelDuty(0.4, 0.4))
+        time.sleep(0.02)
+except KeyboardInterrupt:
+    pass
+finally:
+    link.close()
+"""
+
+
+def test_sigterm_sends_stop(built_firmware):
+    """A host killed with SIGTERM stops the robot itself (STOP, not the firmware's failsafe)."""
+    import signal
+    import subprocess
+    import sys
+
+    from sim.avr import AvrFirmware
+
+    fw = AvrFirmware(BUILD / "uno/firmware.elf", None, realtime=True)
+    try:
+        child = subprocess.Popen([sys.executable, "-c", SIGTERM_CHILD, fw.port_url, str(BUILD.parents[1])],
+                                 stdout=subprocess.PIPE, text=True)
+        assert child.stdout.readline().strip() == "driving"
+        time.sleep(0.2)
+        assert fw.motor_duty()[0] > 0.3
+        child.send_signal(signal.SIGTERM)
+        assert child.wait(timeout=10) == 0
+        link = open_link(fw.port_url, LinkConfig(), WallClock(), connect=False)
+        try:
+            # the failsafe is 5 s: DISARMED (not FAILSAFE) proves the host sent STOP
+            tel = None
+            for _ in range(50):
+                tel = link.request_telemetry()
+                if tel is not None:
+                    break
+            assert tel is not None and tel.state == FirmwareState.DISARMED and tel.error_counters["failsafe"] == 0
+        finally:
+            link.close()
+        assert fw.motor_duty() == (0.0, 0.0)
+    finally:
+        fw.close()
