@@ -191,3 +191,66 @@ def test_soak_random_bytes_and_bit_flips_move_nothing(backend):
     if backend.kind == "avr":
         st = backend.fw.stat()
         assert st["resets"] == 0 and st["crashed"] == 0
+
+
+@pytest.mark.avr
+def test_model_and_avr_drive_the_same_outputs(built_firmware):
+    """One random session (duties, gaps that trip the failsafe, re-arms, stops, a new config)
+    against both: the motor outputs agree at every sample, away from the switching instants."""
+    from sim.avr import AvrFirmware
+    from sim.firmware_model import FirmwareModel
+
+    rng = random.Random(11)
+    script = []  # (time offset s, action, args)
+    t = 0.0
+    for _ in range(120):
+        r = rng.random()
+        if r < 0.75:
+            script.append((t, "duty", (rng.uniform(-1, 1), rng.uniform(-1, 1))))
+            t += rng.choice([0.02, 0.03, 0.05])
+        elif r < 0.85:
+            t += 0.35  # gap longer than the failsafe
+            script.append((t, "arm", None))
+            t += 0.02
+        elif r < 0.92:
+            script.append((t, "stop", None))
+            t += 0.03
+            script.append((t, "arm", None))
+            t += 0.02
+        else:
+            script.append((t, "limit", rng.choice([100, 200, 255])))
+            t += 0.02
+    results = {}
+    for kind in ("model", "avr"):
+        clock = VirtualClock()
+        fw = FirmwareModel(clock) if kind == "model" else AvrFirmware(ELF, clock)
+        try:
+            link = ProtocolLink(fw.transport, LinkConfig(), clock)
+            link.connect()
+            link.arm()
+            t0 = clock.now_s()
+            samples = []
+            for i, (dt, action, arg) in enumerate(script):
+                clock.sleep_until(t0 + dt)
+                if action == "duty":
+                    link.send_duty(WheelDuty(*arg))
+                elif action == "arm":
+                    link.arm()
+                elif action == "stop":
+                    link.stop()
+                else:
+                    link._send(P.config(link._next_seq(), P.Config(pwm_limit=arg)))
+                nxt = t0 + (script[i + 1][0] if i + 1 < len(script) else dt + 0.02)
+                clock.sleep_until(max(clock.now_s(), (clock.now_s() + nxt) / 2))  # midway to the next action
+                samples.append(fw.motor_duty())
+                clock.sleep_until(max(clock.now_s(), nxt - 0.005))  # and just before it (failsafe gaps)
+                samples.append(fw.motor_duty())
+            results[kind] = samples
+        finally:
+            if kind == "avr":
+                fw.close()
+    bad = [(i, m, a) for i, (m, a) in enumerate(zip(results["model"], results["avr"]))
+           if abs(m[0] - a[0]) > Q or abs(m[1] - a[1]) > Q]
+    assert not bad, bad[:5]
+    assert sum(1 for m in results["model"] if m != (0.0, 0.0)) > 60  # the session really drove
+    assert sum(1 for m in results["model"][1::2] if m == (0.0, 0.0)) >= 10  # and was stopped by failsafes
