@@ -279,6 +279,10 @@ class AvrFirmware:
         parts = self._cmd("stat").split()[1:]
         return {k: int(v) for k, v in (p.split("=") for p in parts)}
 
+    def reset(self) -> None:
+        """External reset of the AVR (what opening a USB port does through DTR)."""
+        self._cmd("reset")
+
     def _adc_mv(self, battery_v: float) -> int:
         full = self.pins.get("batt_full_scale_mv", 15000) if hasattr(self, "pins") else 15000
         return int(round(max(0.0, battery_v) * 1000 * 5000 / full))

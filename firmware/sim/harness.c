@@ -21,7 +21,9 @@
  *              change came within 10 ms (frames that change nothing give no sample)
  *   latreset   clear the latency samples
  *   adc CH MV  set the voltage on ADC channel CH (mV at the pin)
- *   stat       "stat cycle=.. resets=.. crashed=.. rx=.. tx=.. dropped=.. conns=.."
+ *   reset      external reset of the AVR (as a DTR pulse does)
+ *   stat       "stat cycle=.. resets=.. crashed=.. rx=.. tx=.. dropped=.. conns=.." (resets: the
+ *              firmware restarted by itself -- watchdog, crash to the reset vector)
  *   quit       exit
  * Without --free the simulation only advances on "run" (deterministic lockstep with the host's
  * virtual clock). With --free it runs continuously, paced to the wall clock with --realtime.
@@ -69,7 +71,7 @@ static uint8_t outbuf[OUT_SIZE];
 static size_t out_len;
 static int uart_xoff;
 static long long conn_rx_total, conn_tx_total, dropped;
-static int conns, resets, crashed;
+static int conns, resets, crashed, ext_resets;
 static int client_port; /* peer port of the current client: identifies the connection */
 static uint64_t last_delim_cycle, last_raise_time;
 static int delim_open;
@@ -300,6 +302,11 @@ static int handle_command(char *cmd)
                      "cycles_per_byte=%llu\n",
                (unsigned long long)avr->cycle, resets, crashed, conn_rx_total, conn_tx_total, dropped, conns,
                pend_len, (unsigned long long)uart0->cycles_per_byte);
+    } else if (strcmp(cmd, "reset") == 0) { /* external reset (DTR pulse): not counted in resets */
+        avr_reset(avr);
+        avr->data[0x54] |= 0x02; /* MCUSR.EXTRF */
+        ext_resets++;
+        fprintf(ctl, "ok\n");
     } else if (strcmp(cmd, "quit") == 0) {
         return -1;
     } else {

@@ -254,3 +254,45 @@ def test_model_and_avr_drive_the_same_outputs(built_firmware):
     assert not bad, bad[:5]
     assert sum(1 for m in results["model"] if m != (0.0, 0.0)) > 60  # the session really drove
     assert sum(1 for m in results["model"][1::2] if m == (0.0, 0.0)) >= 10  # and was stopped by failsafes
+
+
+def test_low_battery_faults_and_recovers(backend):
+    """Battery below the minimum for 500 ms -> FAULT (motors off, ARM refused); recovers by STOP."""
+    from host.interfaces import LinkError
+
+    link = backend.new_link(battery_min_v=6.0)
+    link.connect()
+    backend.advance(0.2)
+    tel = link.request_telemetry()
+    assert tel.battery_v == pytest.approx(7.4, abs=0.05)  # through the ADC divider on the AVR
+    link.arm()
+    backend.fw.set_battery_v(5.0)
+    _drive(backend, link, WheelDuty(0.5, 0.5), 0.3)
+    assert backend.fw.motor_duty()[0] > 0.4  # a short dip is tolerated
+    _drive(backend, link, WheelDuty(0.5, 0.5), 0.5)
+    assert backend.fw.motor_duty() == (0.0, 0.0)
+    assert link.request_telemetry().state == FirmwareState.FAULT
+    with pytest.raises(LinkError, match="refused to arm"):
+        link.arm()
+    backend.fw.set_battery_v(7.4)
+    backend.advance(0.2)
+    link.stop()
+    link.arm()
+    _drive(backend, link, WheelDuty(0.5, 0.5), 0.05)
+    assert backend.fw.motor_duty()[0] > 0.4
+
+
+def test_board_reset_is_noticed(backend):
+    """A board reset in the middle of a session: banner seen, robot disarmed, link keeps working."""
+    link = backend.new_link()
+    link.connect()
+    link.arm()
+    _drive(backend, link, WheelDuty(0.5, 0.5), 0.1)
+    backend.fw.reset()
+    backend.advance(0.05)
+    link.latest_telemetry()
+    assert link.stats()["firmware_resets"] == 1
+    assert backend.fw.motor_duty() == (0.0, 0.0)
+    link.arm()
+    _drive(backend, link, WheelDuty(0.5, 0.5), 0.05)
+    assert backend.fw.motor_duty()[0] > 0.4
