@@ -111,7 +111,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise OSError(f"firmware {args.elf} not found: run 'make firmware' first")
         try:
             fw = AvrFirmware(args.elf, None, realtime=True)
-            sim_cpb = fw.stat()["cycles_per_byte"]
         except AvrError as exc:
             raise OSError(str(exc)) from None
         target = f"simavr {Path(args.elf).parent.name}"
@@ -124,6 +123,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             rtts = _rtts(link, args.pings)
         finally:
             link.close()
+        if fw is not None:
+            sim_cpb = fw.stat()["cycles_per_byte"]  # after the firmware set the baud rate
     finally:
         if fw is not None:
             fw.close()
