@@ -22,6 +22,12 @@ ENV_FLAGS_uno_tb6612       := -DFW_BOARD=1 -DFW_DRIVER=2 -DFW_WATCHDOG=1
 ENV_FLAGS_uno_dualpwm      := -DFW_BOARD=1 -DFW_DRIVER=3 -DFW_WATCHDOG=1
 ENV_FLAGS_nanoatmega328    := -DFW_BOARD=2 -DFW_DRIVER=1 -DFW_WATCHDOG=1
 ENV_FLAGS_nanoatmega328old := -DFW_BOARD=3 -DFW_DRIVER=1 -DFW_WATCHDOG=0
+# the board macro the Arduino IDE / PlatformIO define (the core is the same for all of them)
+BOARD_DEF_uno              := -DARDUINO_AVR_UNO
+BOARD_DEF_uno_tb6612       := -DARDUINO_AVR_UNO
+BOARD_DEF_uno_dualpwm      := -DARDUINO_AVR_UNO
+BOARD_DEF_nanoatmega328    := -DARDUINO_AVR_NANO
+BOARD_DEF_nanoatmega328old := -DARDUINO_AVR_NANO
 UPLOAD_BAUD_uno              := 115200
 UPLOAD_BAUD_uno_tb6612       := 115200
 UPLOAD_BAUD_uno_dualpwm      := 115200
@@ -36,7 +42,7 @@ FW_FLAGS := -Wall -Wextra -Iinclude -Ilib/protocol -Ilib/fwcore
 CC_AVR  := avr-gcc
 CXX_AVR := avr-g++
 AR_AVR  := avr-gcc-ar
-ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
+ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_ARCH_AVR
 OPT_FLAGS  := -Os -g -ffunction-sections -fdata-sections -flto -fno-fat-lto-objects
 CFLAGS_AVR   := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu11
 CXXFLAGS_AVR := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu++11 -fpermissive -fno-exceptions \
@@ -68,10 +74,10 @@ sizes: firmware
 
 $(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
 	@mkdir -p $(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) -w $(CORE_INC) $< -o $@
+	$(CC_AVR) -c $(CFLAGS_AVR) -DARDUINO_AVR_UNO -w $(CORE_INC) $< -o $@
 $(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp
 	@mkdir -p $(@D)
-	$(CXX_AVR) -c $(CXXFLAGS_AVR) -w $(CORE_INC) $< -o $@
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) -DARDUINO_AVR_UNO -w $(CORE_INC) $< -o $@
 $(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
 	@mkdir -p $(@D)
 	$(CC_AVR) -c -x assembler-with-cpp $(ARCH_FLAGS) -flto $(CORE_INC) $< -o $@
@@ -82,13 +88,13 @@ $(BUILD)/core/core.a: $(CORE_OBJS)
 define ENV_RULES
 $(BUILD)/$(1)/main.cpp.o: src/main.cpp $(wildcard include/*.h lib/*/*.h) Makefile
 	@mkdir -p $$(@D)
-	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
 $(BUILD)/$(1)/protocol.c.o: lib/protocol/protocol.c lib/protocol/protocol.h Makefile
 	@mkdir -p $$(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+	$(CC_AVR) -c $(CFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
 $(BUILD)/$(1)/fwcore.c.o: lib/fwcore/fwcore.c $(wildcard lib/*/*.h) Makefile
 	@mkdir -p $$(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+	$(CC_AVR) -c $(CFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
 $(BUILD)/$(1)/firmware.elf: $(BUILD)/$(1)/main.cpp.o $(BUILD)/$(1)/protocol.c.o $(BUILD)/$(1)/fwcore.c.o $(BUILD)/core/core.a
 	$(CC_AVR) $(LDFLAGS_AVR) -o $$@ $$^ -lm
 	avr-size $$@

@@ -36,3 +36,9 @@ def test_bench_link_against_simavr(built_firmware):
 def test_bench_link_missing_firmware_is_one_line(tmp_path):
     with pytest.raises(OSError, match="not found: run 'make firmware'"):
         bench_link.run(_args(elf=str(tmp_path / "none.elf")))
+
+
+def test_bench_link_missing_port_is_one_line():
+    with pytest.raises(OSError) as e:
+        bench_link.run(_args(port="/dev/ttyDOESNOTEXIST0"))
+    assert "not found" in str(e.value) and "\n" not in str(e.value)

@@ -67,3 +67,12 @@ def test_boards_match_bootloaders():
     mk = _makefile_vars()
     assert mk["UPLOAD_BAUD_nanoatmega328old"] == cp["env:nanoatmega328old"]["upload_speed"] == "57600"
     assert "-DFW_WATCHDOG=0" in mk["ENV_FLAGS_nanoatmega328old"]
+
+
+def test_flash_target_explains_what_is_missing(built_firmware):
+    import subprocess
+
+    r = subprocess.run(["make", "-s", "-C", str(FW), "flash"], capture_output=True, text=True)
+    out = r.stdout + r.stderr
+    assert r.returncode != 0
+    assert "PORT=/dev/ttyUSB0" in out, out
