@@ -63,8 +63,8 @@ HARNESS     := $(BUILD)/simavr-harness
 TESTS       := $(BUILD)/test_protocol $(BUILD)/test_fwcore
 DRIVER      := $(BUILD)/fwcore_driver
 
-.PHONY: all firmware sizes test fuzz harness host-tools flash clean
-all: firmware harness host-tools
+.PHONY: all firmware sizes test fuzz harness host-tools flash clean test-elf
+all: firmware harness host-tools test-elf
 	@$(MAKE) --no-print-directory sizes
 
 firmware: $(foreach e,$(ENVS),$(BUILD)/$(e)/firmware.hex $(BUILD)/$(e)/pins.json)
@@ -106,6 +106,13 @@ $(BUILD)/$(1)/pins.json: tools/pins_dump.c include/config.h Makefile
 	$(BUILD)/$(1)/pins_dump > $$@
 endef
 $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
+
+# test-only build: the Uno L298N firmware plus a hook that hangs on message 0x7E, so the
+# simavr tests can check that the watchdog resets the board (never flash this one)
+ENV_FLAGS_uno_testhooks := $(ENV_FLAGS_uno) -DFW_TEST_HOOKS=1
+BOARD_DEF_uno_testhooks := -DARDUINO_AVR_UNO
+$(eval $(call ENV_RULES,uno_testhooks))
+test-elf: $(BUILD)/uno_testhooks/firmware.hex $(BUILD)/uno_testhooks/pins.json
 
 # ---- simavr harness ------------------------------------------------------------------------
 harness: $(HARNESS)

@@ -33,6 +33,9 @@
 #ifndef FW_WATCHDOG
 #define FW_WATCHDOG 1
 #endif
+#ifndef FW_TEST_HOOKS
+#define FW_TEST_HOOKS 0 /* 1 only in the simavr test build (make -C firmware test-elf) */
+#endif
 #ifndef FW_BAUD
 #define FW_BAUD 115200UL
 #endif

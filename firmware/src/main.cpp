@@ -231,6 +231,13 @@ void loop(void)
         rx_tail = (uint8_t)((t + 1u) & (FW_RX_RING - 1u));
         r = proto_rx_push(&rx, b);
         if (r == PROTO_RX_FRAME) {
+#if FW_TEST_HOOKS
+            /* test builds only (make -C firmware test-elf): type 0x7E hangs the main loop so
+             * the simavr tests can watch the watchdog reset the board */
+            if (rx.buf[0] == 0x7Eu)
+                for (;;) {
+                }
+#endif
             fw_core_on_frame(&core, rx.buf, rx.len, millis());
             outputs_update();
         } else if (r == PROTO_RX_ERROR) {

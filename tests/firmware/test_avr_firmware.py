@@ -184,3 +184,41 @@ def test_sigterm_sends_stop(built_firmware):
         assert fw.motor_duty() == (0.0, 0.0)
     finally:
         fw.close()
+
+
+def test_watchdog_resets_a_hung_firmware(built_firmware):
+    """Test build with a hang hook: the watchdog resets the board, which boots into FAULT."""
+    from host.interfaces import LinkError
+    from host.link import protocol as P
+
+    clock, fw, link = _lockstep("uno_testhooks")
+    try:
+        link.connect()
+        link.arm()
+        for _ in range(5):
+            link.send_duty(WheelDuty(0.5, 0.5))
+            clock.sleep_until(clock.now_s() + 0.02)
+        assert fw.motor_duty()[0] > 0.4
+        t_hang = clock.now_s()
+        link._send(P.Message(0x7E, 1).wire())  # the main loop stops here
+        t_off = None
+        while clock.now_s() - t_hang < 0.4:
+            clock.sleep_until(clock.now_s() + 0.002)
+            if t_off is None and fw.motor_duty() == (0.0, 0.0):
+                t_off = clock.now_s() - t_hang
+        assert t_off is not None and t_off < 0.2, t_off  # 120 ms watchdog (+ its clock tolerance)
+        print(f"outputs off {t_off * 1000:.0f} ms after the hang")
+        assert fw.stat()["resets"] == 1 and fw.stat()["crashed"] == 0
+        tel = link.request_telemetry()
+        assert tel.state == FirmwareState.FAULT and tel.error_counters["reset_cause"] & 0x08
+        assert link.stats()["firmware_resets"] == 1
+        with pytest.raises(LinkError, match="refused to arm"):
+            link.arm()
+        link.stop()  # clears a watchdog fault
+        link.arm()
+        link.send_duty(WheelDuty(0.3, 0.3))
+        clock.sleep_until(clock.now_s() + 0.01)
+        assert fw.motor_duty()[0] > 0.25
+    finally:
+        link.close()
+        fw.close()
