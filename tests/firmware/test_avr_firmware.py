@@ -222,3 +222,24 @@ def test_watchdog_resets_a_hung_firmware(built_firmware):
     finally:
         link.close()
         fw.close()
+
+
+def test_lockstep_is_deterministic(built_firmware):
+    """The same session twice in lockstep: byte-identical output from the firmware."""
+    traces = []
+    for _ in range(2):
+        clock, fw, link = _lockstep("uno")
+        try:
+            link.connect()
+            link.arm()
+            for i in range(50):
+                link.send_duty(WheelDuty(0.01 * i, -0.01 * i))
+                clock.sleep_until(clock.now_s() + 0.013)
+                link.latest_telemetry()
+            traces.append(([(t.firmware_time_ms, t.seq_applied, t.duty, t.state) for t in link.telemetry_log],
+                           link.stats()["rx_bytes"], fw.regs()))
+        finally:
+            link.close()
+            fw.close()
+    assert traces[0] == traces[1]
+    assert len(traces[0][0]) > 10
