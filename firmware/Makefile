@@ -22,6 +22,12 @@ ENV_FLAGS_uno_tb6612       := -DFW_BOARD=1 -DFW_DRIVER=2 -DFW_WATCHDOG=1
 ENV_FLAGS_uno_dualpwm      := -DFW_BOARD=1 -DFW_DRIVER=3 -DFW_WATCHDOG=1
 ENV_FLAGS_nanoatmega328    := -DFW_BOARD=2 -DFW_DRIVER=1 -DFW_WATCHDOG=1
 ENV_FLAGS_nanoatmega328old := -DFW_BOARD=3 -DFW_DRIVER=1 -DFW_WATCHDOG=0
+# the board macro the Arduino IDE / PlatformIO define (the core is the same for all of them)
+BOARD_DEF_uno              := -DARDUINO_AVR_UNO
+BOARD_DEF_uno_tb6612       := -DARDUINO_AVR_UNO
+BOARD_DEF_uno_dualpwm      := -DARDUINO_AVR_UNO
+BOARD_DEF_nanoatmega328    := -DARDUINO_AVR_NANO
+BOARD_DEF_nanoatmega328old := -DARDUINO_AVR_NANO
 UPLOAD_BAUD_uno              := 115200
 UPLOAD_BAUD_uno_tb6612       := 115200
 UPLOAD_BAUD_uno_dualpwm      := 115200
@@ -36,7 +42,7 @@ FW_FLAGS := -Wall -Wextra -Iinclude -Ilib/protocol -Ilib/fwcore
 CC_AVR  := avr-gcc
 CXX_AVR := avr-g++
 AR_AVR  := avr-gcc-ar
-ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR
+ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_ARCH_AVR
 OPT_FLAGS  := -Os -g -ffunction-sections -fdata-sections -flto -fno-fat-lto-objects
 CFLAGS_AVR   := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu11
 CXXFLAGS_AVR := $(ARCH_FLAGS) $(OPT_FLAGS) -std=gnu++11 -fpermissive -fno-exceptions \
@@ -57,8 +63,8 @@ HARNESS     := $(BUILD)/simavr-harness
 TESTS       := $(BUILD)/test_protocol $(BUILD)/test_fwcore
 DRIVER      := $(BUILD)/fwcore_driver
 
-.PHONY: all firmware sizes test fuzz harness host-tools flash clean
-all: firmware harness host-tools
+.PHONY: all firmware sizes test fuzz harness host-tools flash clean test-elf
+all: firmware harness host-tools test-elf
 	@$(MAKE) --no-print-directory sizes
 
 firmware: $(foreach e,$(ENVS),$(BUILD)/$(e)/firmware.hex $(BUILD)/$(e)/pins.json)
@@ -68,10 +74,10 @@ sizes: firmware
 
 $(BUILD)/core/%.c.o: $(CORE_DIR)/%.c
 	@mkdir -p $(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) -w $(CORE_INC) $< -o $@
+	$(CC_AVR) -c $(CFLAGS_AVR) -DARDUINO_AVR_UNO -w $(CORE_INC) $< -o $@
 $(BUILD)/core/%.cpp.o: $(CORE_DIR)/%.cpp
 	@mkdir -p $(@D)
-	$(CXX_AVR) -c $(CXXFLAGS_AVR) -w $(CORE_INC) $< -o $@
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) -DARDUINO_AVR_UNO -w $(CORE_INC) $< -o $@
 $(BUILD)/core/%.S.o: $(CORE_DIR)/%.S
 	@mkdir -p $(@D)
 	$(CC_AVR) -c -x assembler-with-cpp $(ARCH_FLAGS) -flto $(CORE_INC) $< -o $@
@@ -82,13 +88,13 @@ $(BUILD)/core/core.a: $(CORE_OBJS)
 define ENV_RULES
 $(BUILD)/$(1)/main.cpp.o: src/main.cpp $(wildcard include/*.h lib/*/*.h) Makefile
 	@mkdir -p $$(@D)
-	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
 $(BUILD)/$(1)/protocol.c.o: lib/protocol/protocol.c lib/protocol/protocol.h Makefile
 	@mkdir -p $$(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+	$(CC_AVR) -c $(CFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
 $(BUILD)/$(1)/fwcore.c.o: lib/fwcore/fwcore.c $(wildcard lib/*/*.h) Makefile
 	@mkdir -p $$(@D)
-	$(CC_AVR) -c $(CFLAGS_AVR) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
+	$(CC_AVR) -c $(CFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@
 $(BUILD)/$(1)/firmware.elf: $(BUILD)/$(1)/main.cpp.o $(BUILD)/$(1)/protocol.c.o $(BUILD)/$(1)/fwcore.c.o $(BUILD)/core/core.a
 	$(CC_AVR) $(LDFLAGS_AVR) -o $$@ $$^ -lm
 	avr-size $$@
@@ -100,6 +106,13 @@ $(BUILD)/$(1)/pins.json: tools/pins_dump.c include/config.h Makefile
 	$(BUILD)/$(1)/pins_dump > $$@
 endef
 $(foreach e,$(ENVS),$(eval $(call ENV_RULES,$(e))))
+
+# test-only build: the Uno L298N firmware plus a hook that hangs on message 0x7E, so the
+# simavr tests can check that the watchdog resets the board (never flash this one)
+ENV_FLAGS_uno_testhooks := $(ENV_FLAGS_uno) -DFW_TEST_HOOKS=1
+BOARD_DEF_uno_testhooks := -DARDUINO_AVR_UNO
+$(eval $(call ENV_RULES,uno_testhooks))
+test-elf: $(BUILD)/uno_testhooks/firmware.hex $(BUILD)/uno_testhooks/pins.json
 
 # ---- simavr harness ------------------------------------------------------------------------
 harness: $(HARNESS)
@@ -131,7 +144,7 @@ $(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(wildcard lib/*/*.h)
 	clang -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	      -Ilib/protocol -Ilib/fwcore -Iinclude $< $(LIB_SRCS) -o $@
 fuzz: $(FUZZER)
-	@mkdir -p $(BUILD)/fuzz-corpus
+	@$(PYTHON) tools/fuzz_seeds.py lib/protocol/test_vectors.json $(BUILD)/fuzz-corpus
 	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus
 
 # ---- flashing ------------------------------------------------------------------------------

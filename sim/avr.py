@@ -73,6 +73,7 @@ class _LockstepTransport:
     def __init__(self, port: int) -> None:
         self._sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.local_port = self._sock.getsockname()[1]  # the harness identifies us by it
         self.written = 0
         self.received = 0
         self._buf = bytearray()
@@ -199,8 +200,10 @@ class AvrFirmware:
     def run_until_cycle(self, cycle: int) -> None:
         """Lockstep: run the AVR until ``cycle`` (after all bytes written so far have arrived)."""
         tr = self._transport
-        need = tr.written if tr is not None and not tr.closed else -1
-        reply = self._cmd(f"run {cycle} {need}").split()
+        if tr is not None and not tr.closed:
+            reply = self._cmd(f"run {cycle} {tr.written} {tr.local_port}").split()
+        else:
+            reply = self._cmd(f"run {cycle} -1").split()
         if reply[0] != "ok":
             raise AvrError(f"harness: {' '.join(reply)}")
         self.cycle = int(reply[1])
@@ -275,6 +278,10 @@ class AvrFirmware:
         """Harness counters: cycle, resets (watchdog/reset vector), crashed, rx, tx, dropped, conns."""
         parts = self._cmd("stat").split()[1:]
         return {k: int(v) for k, v in (p.split("=") for p in parts)}
+
+    def reset(self) -> None:
+        """External reset of the AVR (what opening a USB port does through DTR)."""
+        self._cmd("reset")
 
     def _adc_mv(self, battery_v: float) -> int:
         full = self.pins.get("batt_full_scale_mv", 15000) if hasattr(self, "pins") else 15000
