@@ -101,6 +101,7 @@ def test_failsafe_stops_within_the_timeout_by_the_firmware_clock(backend):
     first_failsafe = next(t for t, s in states if s == FirmwareState.FAILSAFE)
     # by the firmware's own clock: stopped after 250 ms (+1 ms tick, +2 ms for the command's age)
     assert 245 <= first_failsafe - t_cmd <= 253, (t_cmd, first_failsafe)
+    print(f"{backend.kind}: FAILSAFE {first_failsafe - t_cmd} ms (firmware clock) after the last command")
     assert all(d == (0.0, 0.0) for s, d in duties if s == FirmwareState.FAILSAFE)
     assert all(s == FirmwareState.ARMED for t, s in states if t - t_cmd < 245)
     # failsafe needs an explicit re-arm
