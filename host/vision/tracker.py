@@ -62,7 +62,7 @@ class TrackStatus(enum.Enum):
     TRACKING = "tracking"
 
 
-@dataclass
+@dataclass(slots=True)
 class PatchObservation:
     uv_px: tuple[float, float]
     area_px: float  # sum of patch-colour weights (≈ area in pixels)
@@ -70,7 +70,7 @@ class PatchObservation:
     shape_quality: float = 1.0  # 1 for a round, disc-filled blob; lower for strips and fragments
 
 
-@dataclass
+@dataclass(slots=True)
 class TrackResult:
     """What the tracker found for one robot in one frame (pixels)."""
 
@@ -120,15 +120,21 @@ def _blobs(mask: np.ndarray) -> list[tuple[int, int, int, int, int]]:
 
 
 def soft_centroid(
-    bgr: np.ndarray, blob: np.ndarray, x0: int, y0: int
+    bgr: np.ndarray, blob: np.ndarray, x0: int, y0: int, bbox: tuple[int, int, int, int] | None = None
 ) -> tuple[float, float, float] | None:
     """Sub-pixel centroid of a blob from each pixel's fraction of patch colour.
 
     ``bgr`` is a small BGR crop around the blob (at least 4 px of margin), ``blob`` the
-    blob's binary mask in that crop, ``(x0, y0)`` the crop's origin in the frame.
+    blob's binary mask in that crop, ``(x0, y0)`` the crop's origin in the frame, ``bbox``
+    the blob's bounding box in the crop if the caller knows it.
     Returns (u, v, area) or None if the colours do not separate.
     """
-    support = cv2.dilate(blob, None, iterations=2)  # 5x5 square; 4x cheaper than an elliptic kernel
+    # Support: the blob's bounding ellipse grown by 2 px (drawing it is ~2x cheaper than a
+    # dilation and, unlike a square kernel, stays off the plate's edge beside the disc).
+    h, w = blob.shape
+    bx, by, bw, bh = bbox if bbox is not None else cv2.boundingRect(blob)
+    support = np.zeros((h, w), np.uint8)
+    cv2.ellipse(support, ((bx + (bw - 1) * 0.5, by + (bh - 1) * 0.5), (bw + 4.0, bh + 4.0), 0.0), 255, -1)
     ring = cv2.bitwise_not(support)
     # Mean, not median: a few floor pixels in the ring shift every weight by the same
     # affine amount, which moves the centroid of a symmetric support by almost nothing,
@@ -250,6 +256,8 @@ class MarkerTracker:
         self.track = _Track()
         self.bounds = [p.hsv for p in marker.patches]
         self._needs_hsv = any(b.space == "hsv" for b in self.bounds)
+        # per patch: (bounds, simple box?) so the hot path calls inRange directly
+        self._simple = [not b.wraps for b in self.bounds]
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
@@ -398,7 +406,8 @@ class MarkerTracker:
             if bx1 - bx0 < 3 or by1 - by0 < 3:
                 return None
             bounds = self.bounds[i]
-            mask = colour_mask((win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1], bounds)
+            src = (win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1]
+            mask = cv2.inRange(src, bounds.low, bounds.high) if self._simple[i] else colour_mask(src, bounds)
             ox, oy = x0 + bx0, y0 + by0
             n = cv2.countNonZero(mask)
             if n == 0:
@@ -422,7 +431,11 @@ class MarkerTracker:
             cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
             cx0, cx1 = max(0, bx - 4), min(mw, bx + bw + 4)
             res = soft_centroid(
-                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1], mask[cy0:cy1, cx0:cx1], ox + cx0, oy + cy0
+                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1],
+                mask[cy0:cy1, cx0:cx1],
+                ox + cx0,
+                oy + cy0,
+                (bx - cx0, by - cy0, bw, bh),
             )
             if res is not None:
                 u, v, area = res
