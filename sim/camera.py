@@ -34,7 +34,6 @@ from typing import Any, Callable, Mapping, Sequence
 
 import cv2
 import numpy as np
-import yaml
 
 from host.clock import VirtualClock
 from host.interfaces import Frame, Pose2D

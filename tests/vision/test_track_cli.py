@@ -7,7 +7,6 @@ import json
 import math
 
 import cv2
-import numpy as np
 import pytest
 
 from host.interfaces import EndOfStream, Pose2D
