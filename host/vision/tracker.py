@@ -119,8 +119,39 @@ def _blobs(mask: np.ndarray) -> list[tuple[int, int, int, int, int]]:
     return out
 
 
+SupportCache = dict  # (crop h, w, blob box) -> (support, ring) masks
+
+
+def _support_masks(h: int, w: int, bbox: tuple[int, int, int, int], cache: SupportCache | None) -> tuple[np.ndarray, np.ndarray]:
+    """The blob's bounding ellipse grown by 2 px, and its complement, in an h x w crop.
+
+    Drawing an ellipse is ~2x cheaper than a dilation and, unlike a square kernel, stays
+    off the plate's edge beside the disc. While tracking, a patch's box barely changes
+    from frame to frame, so the masks come from a small cache most of the time.
+    """
+    key = (h, w) + tuple(bbox)
+    if cache is not None:
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+    bx, by, bw, bh = bbox
+    support = np.zeros((h, w), np.uint8)
+    cv2.ellipse(support, ((bx + (bw - 1) * 0.5, by + (bh - 1) * 0.5), (bw + 4.0, bh + 4.0), 0.0), 255, -1)
+    masks = (support, cv2.bitwise_not(support))
+    if cache is not None:
+        if len(cache) > 256:
+            cache.clear()
+        cache[key] = masks
+    return masks
+
+
 def soft_centroid(
-    bgr: np.ndarray, blob: np.ndarray, x0: int, y0: int, bbox: tuple[int, int, int, int] | None = None
+    bgr: np.ndarray,
+    blob: np.ndarray,
+    x0: int,
+    y0: int,
+    bbox: tuple[int, int, int, int] | None = None,
+    cache: SupportCache | None = None,
 ) -> tuple[float, float, float] | None:
     """Sub-pixel centroid of a blob from each pixel's fraction of patch colour.
 
@@ -129,13 +160,8 @@ def soft_centroid(
     the blob's bounding box in the crop if the caller knows it.
     Returns (u, v, area) or None if the colours do not separate.
     """
-    # Support: the blob's bounding ellipse grown by 2 px (drawing it is ~2x cheaper than a
-    # dilation and, unlike a square kernel, stays off the plate's edge beside the disc).
     h, w = blob.shape
-    bx, by, bw, bh = bbox if bbox is not None else cv2.boundingRect(blob)
-    support = np.zeros((h, w), np.uint8)
-    cv2.ellipse(support, ((bx + (bw - 1) * 0.5, by + (bh - 1) * 0.5), (bw + 4.0, bh + 4.0), 0.0), 255, -1)
-    ring = cv2.bitwise_not(support)
+    support, ring = _support_masks(h, w, bbox if bbox is not None else cv2.boundingRect(blob), cache)
     # Mean, not median: a few floor pixels in the ring shift every weight by the same
     # affine amount, which moves the centroid of a symmetric support by almost nothing,
     # and cv2.mean is 10x cheaper than np.median here.
@@ -258,6 +284,7 @@ class MarkerTracker:
         self._needs_hsv = any(b.space == "hsv" for b in self.bounds)
         # per patch: (bounds, simple box?) so the hot path calls inRange directly
         self._simple = [not b.wraps for b in self.bounds]
+        self._support_cache: SupportCache = {}
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
@@ -436,6 +463,7 @@ class MarkerTracker:
                 ox + cx0,
                 oy + cy0,
                 (bx - cx0, by - cy0, bw, bh),
+                self._support_cache,
             )
             if res is not None:
                 u, v, area = res
