@@ -111,3 +111,26 @@ def test_metres_per_pixel_matches_the_bench_geometry(bench_model):
     mpp = bench_model.metres_per_pixel((320, 240), 0.09)
     # f ≈ 458 px, camera ≈ 1.43 m above the marker plane: ≈ 3.1 mm per pixel
     assert math.isclose(mpp, 1.43 / 458, rel_tol=0.03)
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    cam_x=st.floats(-0.3, 0.3),
+    cam_y=st.floats(-0.3, 0.3),
+    cam_z=st.floats(0.8, 2.5),
+    tilt=st.floats(-0.25, 0.25),
+    roll=st.floats(-0.3, 0.3),
+    u=st.floats(40, 600),
+    v=st.floats(40, 440),
+    z=st.floats(0.0, 0.15),
+)
+def test_pixel_to_floor_inverts_projection_for_any_mounting(bench_model, cam_x, cam_y, cam_z, tilt, roll, u, v, z):
+    """Any plausible camera mounting: a pixel cast onto a plane and projected back lands on itself."""
+    model = CameraModel(bench_model.intrinsics, FloorPose.looking_down((cam_x, cam_y, cam_z), tilt, roll))
+    xy = model.pixel_to_floor(np.array([[u, v]]), z)
+    back = model.floor_to_pixel(np.array([[xy[0, 0], xy[0, 1], z]]))
+    assert np.allclose(back, [[u, v]], atol=1e-6)
