@@ -194,19 +194,24 @@ def collect_views(camera, board: BoardSpec, n_views: int, min_shift_px: float = 
     views: list[tuple[str, np.ndarray]] = []
     last: np.ndarray | None = None
     t_end = time.monotonic() + timeout_s
+    from host.interfaces import EndOfStream
+
     while len(views) < n_views and time.monotonic() < t_end:
-        frame = camera.read(timeout_s=1.0)
+        try:
+            frame = camera.read(timeout_s=1.0)
+        except EndOfStream:  # a recorded clip or an image folder given as the camera
+            break
         if frame is None:
             continue
         gray = cv2.cvtColor(frame.image, cv2.COLOR_BGR2GRAY)
         corners = find_corners(gray, board)
         if corners is None:
             continue
-        if last is not None and float(np.mean(np.linalg.norm(corners - last, axis=2))) < min_shift_px:
+        if last is not None and float(np.mean(np.linalg.norm((corners - last).reshape(-1, 2), axis=1))) < min_shift_px:
             continue
         last = corners
         views.append((f"frame{frame.index}", gray))
-        log.warning("view %d/%d collected (frame %d)", len(views), n_views, frame.index)
+        log.info("view %d/%d collected (frame %d)", len(views), n_views, frame.index)
     if len(views) < n_views:
         log.warning("collected %d of %d views before the timeout", len(views), n_views)
     return views

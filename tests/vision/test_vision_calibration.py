@@ -162,3 +162,15 @@ def test_colour_cli_from_regions(renderer, sw_config, tmp_path):
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["front"]["patch_inside"] > 0.9 and s["rear"]["patch_inside"] > 0.9
     assert MarkerSet.load(out).robots[0].front.hsv.low[0] < 70
+
+
+@needs_opencv_images
+def test_collecting_views_from_a_camera_source(tmp_path):
+    """The live path: views are collected from a Camera (here the sample images as a sequence)."""
+    r = run_host("calibrate", "intrinsics", "--camera", str(OPENCV_CALIBRATION / "left*.jpg"), "--views", "20",
+                 "--board", "9x6", "--square", "1.0", "-o", str(tmp_path / "c.yaml"), "--save-views", str(tmp_path / "views"),
+                 "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["views_used"] >= 10 and abs(s["rms"] - EXPECTED_RMS) < 0.05
+    assert len(list((tmp_path / "views").glob("*.png"))) == s["views_used"]
