@@ -262,38 +262,58 @@ class MarkerRenderer:
         return u0, v0, u1, v1
 
     def _paint_robot(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
-        """Paint the plate and discs into ``img``, a float array covering exactly ``roi``."""
+        """Paint the plate and discs into ``img``, a float array covering exactly ``roi``.
+
+        The plate is painted at the middle of the exposure (its edges are not measured);
+        each disc is smeared over the exposure's sub-poses, computed only in a small box
+        around the disc: the per-pixel work is what bounds the frame rate.
+        """
         u0, v0, u1, v1 = roi
         sl = (slice(v0, v1), slice(u0, u1))
         x, y = self._plane(robot.height_m, sl)
-        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
-        layers: list[tuple[np.ndarray, tuple[int, int, int]]] = []
-        n = len(poses)
-        plate_cov = None
-        disc_cov = [None] * len(robot.patches)
-        for p in poses:
-            c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
-            dx, dy = x - p.x_m, y - p.y_m
-            lx = c * dx + s * dy
-            ly = -s * dx + c * dy
-            if robot.plate is not None:
-                cov = _ramp(robot.plate.length_m / 2 - np.abs(lx), foot) * _ramp(robot.plate.width_m / 2 - np.abs(ly), foot)
-                plate_cov = cov if plate_cov is None else plate_cov + cov
-            for i, patch in enumerate(robot.patches):
-                cov = _ramp(patch.radius_m - np.hypot(lx - patch.offset_m, ly), foot)
-                disc_cov[i] = cov if disc_cov[i] is None else disc_cov[i] + cov
-        if plate_cov is not None:
-            layers.append((plate_cov / n, robot.plate.bgr))
-        for i, patch in enumerate(robot.patches):
-            layers.append((disc_cov[i] / n, patch.bgr))
         gain = self._gain[sl]
-        for cov, bgr in layers:
+        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
+        mid = poses[len(poses) // 2]
+        if robot.plate is not None:
+            c, s = math.cos(mid.theta_rad), math.sin(mid.theta_rad)
+            dx, dy = x - mid.x_m, y - mid.y_m
+            cov = _ramp(robot.plate.length_m / 2 - np.abs(c * dx + s * dy), foot) * _ramp(
+                robot.plate.width_m / 2 - np.abs(-s * dx + c * dy), foot
+            )
+            self._composite(img, gain, cov, robot.plate.bgr)
+        # disc centres for every sub-pose, projected in one call
+        pts = [
+            [p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad), robot.height_m]
+            for patch in robot.patches
+            for p in poses
+        ]
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
+        h, w = v1 - v0, u1 - u0
+        for i, patch in enumerate(robot.patches):
+            r_px = patch.radius_m / foot + 3.0
+            bu0 = max(0, int(math.floor(uv[i, :, 0].min() - r_px)) - u0)
+            bv0 = max(0, int(math.floor(uv[i, :, 1].min() - r_px)) - v0)
+            bu1 = min(w, int(math.ceil(uv[i, :, 0].max() + r_px)) + 1 - u0)
+            bv1 = min(h, int(math.ceil(uv[i, :, 1].max() + r_px)) + 1 - v0)
+            if bu1 <= bu0 or bv1 <= bv0:
+                continue
+            bs = (slice(bv0, bv1), slice(bu0, bu1))
+            xb, yb = x[bs], y[bs]
+            cov = None
+            for p in poses:
+                cx = p.x_m + patch.offset_m * math.cos(p.theta_rad)
+                cy = p.y_m + patch.offset_m * math.sin(p.theta_rad)
+                k = _ramp(patch.radius_m - np.hypot(xb - cx, yb - cy), foot)
+                cov = k if cov is None else cov + k
             # Averaging coverage over the exposure is exact for a layer over a static
-            # background; between two moving layers it is a close approximation.
-            cov = cov.astype(np.float32)[..., None]
-            colour = np.asarray(bgr, np.float32) * gain[..., None]
-            img *= 1 - cov
-            img += cov * colour
+            # background; over the moving plate it is a close approximation.
+            self._composite(img[bs], gain[bs], cov / len(poses), patch.bgr)
+
+    @staticmethod
+    def _composite(img: np.ndarray, gain: np.ndarray, cov: np.ndarray, bgr: tuple[int, int, int]) -> None:
+        cov = cov.astype(np.float32)[..., None]
+        img *= 1 - cov
+        img += cov * (np.asarray(bgr, np.float32) * gain[..., None])
 
     def render(
         self,

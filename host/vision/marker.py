@@ -112,7 +112,7 @@ class MarkerSet:
         for r in self.robots:
             if r.name == name:
                 return r
-        raise KeyError(f"no robot '{name}' in the marker file (have: {', '.join(r.name for r in self.robots)})")
+        raise ValueError(f"no robot '{name}' in the marker file (have: {', '.join(r.name for r in self.robots)})")
 
     def with_robot(self, robot: RobotMarker) -> "MarkerSet":
         return MarkerSet(tuple(robot if r.name == robot.name else r for r in self.robots))
