@@ -19,8 +19,9 @@ from __future__ import annotations
 import glob
 import logging
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any, Mapping
 
 import cv2
 import numpy as np
@@ -52,6 +53,17 @@ class CameraSourceConfig:
     capture_delay_s: float = 0.0  # sensor exposure → grab return, subtracted from the stamp
     sequence_fps: float = 30.0  # timestamps of image sequences (and files without their own)
     buffer_size: int = 1  # driver-side queue; 1 where the backend honours it
+
+    @staticmethod
+    def from_mapping(data: Mapping[str, Any] | None) -> "CameraSourceConfig":
+        """From a config file's ``camera:`` section; unknown keys are an error, not ignored."""
+        if not data:
+            return CameraSourceConfig()
+        known = {f.name for f in fields(CameraSourceConfig)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown camera setting(s) {', '.join(unknown)}: known are {', '.join(sorted(known))}")
+        return CameraSourceConfig(**dict(data))
 
 
 # ------------------------------------------------------------------ finite sources
