@@ -224,8 +224,8 @@ class ScaleMap:
         return rows[i][j]
 
     @property
-    def smallest_m_per_px(self) -> float | None:
-        """The finest scale (largest patches) is not what we need: the coarsest (smallest patches)."""
+    def coarsest_m_per_px(self) -> float | None:
+        """The largest metres-per-pixel anywhere in the image: where patches look smallest."""
         if self.grid is None:
             return None
         g = self.grid[np.isfinite(self.grid)]
@@ -288,7 +288,7 @@ class MarkerTracker:
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
-        coarse = self.scale.smallest_m_per_px
+        coarse = self.scale.coarsest_m_per_px
         r_px = marker.front.radius_m / coarse if coarse and marker.front.radius_m > 0 else None
         if self.config.subsample is not None:
             self.subsample = max(1, int(self.config.subsample))
@@ -311,12 +311,6 @@ class MarkerTracker:
         if mpp is None or not self._two:
             return None
         return self._spacing_m / mpp
-
-    def _radius_px(self, u: float, v: float) -> float:
-        mpp = self.scale.m_per_px(u, v)
-        if mpp is None or self.marker.front.radius_m <= 0:
-            return 8.0
-        return max(self._radii_m) / mpp
 
     # -- public ------------------------------------------------------------------------
     def reset(self) -> None:
@@ -567,19 +561,3 @@ class MarkerTracker:
                 scored.append((q, [(fb[5], fb[6]), (rb[5], rb[6])]))
         scored.sort(key=lambda p: -p[0])
         return [p for _, p in scored]
-
-    def _refine(self, image: np.ndarray, mask: np.ndarray, blob: Blob, origin: tuple[int, int], which: int) -> PatchObservation:
-        """Full-resolution sub-pixel centroid of a blob found in a window's colour mask."""
-        bx, by, bw, bh, area, u, v, _q = blob
-        x0, y0 = origin
-        lh, lw = mask.shape
-        pad = 4
-        # crop = blob bounding box + ring margin, in window coordinates (clipped to the window);
-        # another blob of the same colour within 4 px would be included: too close to tell apart
-        cy0, cy1 = max(0, by - pad), min(lh, by + bh + pad)
-        cx0, cx1 = max(0, bx - pad), min(lw, bx + bw + pad)
-        crop = image[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1]
-        res = soft_centroid(crop, mask[cy0:cy1, cx0:cx1], x0 + cx0, y0 + cy0)
-        if res is not None:
-            u, v, area = res
-        return PatchObservation((u, v), area, self._expected_area(u, v, which))
