@@ -9,14 +9,15 @@ The image is formed the way a webcam forms it: the background (table with a wood
 texture, the floor around it, distractor objects) and the marker plate with its colour
 discs are painted through the same intrinsics, distortion, floor pose and marker height
 the tracker uses; edges are anti-aliased by the pixel's footprint (sub-pixel exact), the
-exposure smears moving markers (motion blur), the lens adds a Gaussian blur, a lighting
-gradient and an optional shadow band darken parts of the table, then sensor noise,
-8-bit quantisation and JPEG compression follow.
+exposure smears the moving discs (motion blur; the plate is painted at mid-exposure), the
+lens adds a Gaussian blur, a lighting gradient and an optional shadow band darken parts of
+the table, then sensor noise, 8-bit quantisation and JPEG compression follow.
 
-Speed (≥ 500 frames/s at 640×480): the static background is rendered once, with a small
-pool of independently noised + JPEG-compressed copies; per frame only the region around
-each marker is rendered, noised and JPEG-compressed on the 8×8 block grid, and pasted
-into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
+Speed (≥ 500 frames/s at 640×480; ~1000 measured): the static background is rendered
+once, with a small pool of independently noised + JPEG-compressed copies (so the noise
+away from the markers repeats every few frames); per frame only the region around each
+marker is rendered, noised with fresh noise and JPEG-compressed on the 8×8 block grid,
+and pasted into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
 so a frame's pixels do not depend on which other frames were read.
 
 Ground truth in ``Frame.truth``: ``poses`` (name → Pose2D of the reference point C),
