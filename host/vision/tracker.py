@@ -4,17 +4,19 @@ Per frame and robot:
 
 * **Tracking** (the fast path): predict each patch from the last accepted measurements
   (constant velocity in the image), convert only a small window around the prediction to
-  HSV, threshold it, label its blobs and pick the pair that fits (size, spacing, closeness
-  to the prediction).
-* **Acquisition** (only when lost): the same on a subsampled full frame, pairing every
-  front-colour blob with every rear-colour blob at the expected spacing; the winner is then
-  measured at full resolution like a tracked marker.
+  HSV and threshold each patch's box in it. One disc-sized blob is the common case; only
+  otherwise (a look-alike in the box, occlusion) are blobs separated and the nearest
+  plausible one (size, roundness) chosen.
+* **Acquisition** (only when lost): blobs of both colours on a nearest-neighbour
+  subsampled full frame, every front-colour blob paired with every rear-colour blob at the
+  expected spacing; the best few pairs are measured at full resolution like a tracked
+  marker and the most confident wins.
 * **Sub-pixel centroid**: the thresholded blob only says *where* to look. The centroid is a
   weighted mean where each pixel's weight is its fraction of patch colour, from projecting
   its BGR value on the line between the local background colour and the patch colour. An
   anti-aliased edge pixel half covered by the patch gets weight ≈ ½, which is what makes the
   centroid sub-pixel accurate (a binary mask is only good to a few tenths of a pixel).
-* **Confidence**: from the patch areas and the patch spacing against what the geometry
+* **Confidence**: from the patch areas, shapes and spacing against what the geometry
   predicts at that spot, and from the track state: a marker just (re-)acquired away from
   where it was is reported with confidence below 0.5 (``TENTATIVE``) until it has been
   seen consistently, so a look-alike object or a glitch never makes the pose jump.
@@ -35,7 +37,6 @@ from host.vision.geometry import CameraModel
 from host.vision.marker import HsvBounds, RobotMarker
 
 log = logging.getLogger(__name__)
-
 
 
 @dataclass(frozen=True)
