@@ -46,7 +46,11 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "host" / "data" / "camera
 
 @dataclass(frozen=True)
 class Distractor:
-    """A static object on the floor (z = 0): a disc (``size_m = (radius,)``) or a rectangle."""
+    """A static object: a disc (``size_m = (radius,)``) or a rectangle (length, width).
+
+    At ``height_m = 0`` it lies on the floor and the robot drives over it; above the
+    markers' height (a cable, a lamp arm, a bridge) it hides whatever passes below it.
+    """
 
     shape: str  # "disc" or "rect"
     x_m: float
@@ -54,6 +58,7 @@ class Distractor:
     size_m: tuple[float, ...]  # (radius,) or (length, width)
     bgr: tuple[int, int, int]
     angle_rad: float = 0.0
+    height_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -113,6 +118,7 @@ def load_software_camera_config(path: Path | None = None, **overrides: Any) -> S
                 size_m=tuple(float(v) for v in d["size_m"]),
                 bgr=tuple(int(v) for v in d["bgr"]),
                 angle_rad=float(d.get("angle_rad", 0.0)),
+                height_m=float(d.get("height_m", 0.0)),
             )
             for d in data.get("distractors", [])
         )
@@ -196,10 +202,25 @@ class MarkerRenderer:
         img = np.empty((self.height_px, self.width_px, 3), np.float32)
         for ch in range(3):
             img[..., ch] = (table * grain * cfg.table_bgr[ch] + (1 - table) * cfg.floor_bgr[ch]).astype(np.float32)
+        occ = np.zeros(img.shape[:2], np.float32)
+        occ_bgr = np.zeros(img.shape, np.float32)
         for d in cfg.distractors:
-            cov = self._shape_coverage(d.shape, x - d.x_m, y - d.y_m, d.angle_rad, d.size_m, foot)
-            img = img * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+            if d.height_m > 0:
+                xo, yo = self._plane(d.height_m)
+                cov = self._shape_coverage(d.shape, xo - d.x_m, yo - d.y_m, d.angle_rad, d.size_m, foot)
+                occ_bgr = occ_bgr * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+                occ = occ + cov * (1 - occ)
+            else:
+                cov = self._shape_coverage(d.shape, x - d.x_m, y - d.y_m, d.angle_rad, d.size_m, foot)
+                img = img * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+        # Occluders above the robots: kept as a layer to paint over the robots per frame.
+        self._occluder = None
+        if occ.any():
+            lit = occ_bgr * self._gain[..., None]
+            self._occluder = (occ[..., None], lit.astype(np.float32))
         img *= self._gain[..., None]
+        if self._occluder is not None:
+            img = img * (1 - self._occluder[0]) + self._occluder[0] * self._occluder[1]
         if cfg.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px)
         return img.astype(np.float32)
@@ -367,6 +388,11 @@ class MarkerRenderer:
     def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
         """Paint into a ROI-sized float image (the clean background of that ROI), then blur."""
         self._paint_robot(patch, roi, robot, poses)
+        if self._occluder is not None:
+            u0, v0, u1, v1 = roi
+            occ, lit = self._occluder[0][v0:v1, u0:u1], self._occluder[1][v0:v1, u0:u1]
+            patch *= 1 - occ
+            patch += occ * lit
         if self.config.blur_sigma_px > 0:
             cv2.GaussianBlur(patch, (0, 0), self.config.blur_sigma_px, dst=patch)
 

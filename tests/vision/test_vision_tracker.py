@@ -223,3 +223,23 @@ def test_wrong_frame_size_is_one_clear_error(sw_config):
     loc = Localiser(sw_config.camera, sw_config.markers)
     with pytest.raises(ValueError, match="1280x720"):
         loc.localise(np.zeros((720, 1280, 3), np.uint8), 0.0)
+
+
+def test_driving_under_an_occluder_loses_and_refinds_without_jumping(sw_config):
+    """A 6 cm wide cable 30 cm above the table across x = 0: the marker disappears under it."""
+    cable = Distractor("rect", 0.0, 0.0, (0.06, 2.0), (40, 40, 45), height_m=0.3)
+    cfg = sw_config.with_(distractors=(cable,))
+    r = MarkerRenderer(cfg, seed=6)
+    loc = Localiser(cfg.camera, cfg.markers)
+    seen_hidden = seen_after = False
+    for k in range(60):
+        truth = Pose2D(-0.25 + 0.009 * k, 0.2, 0.0)  # 0.27 m/s along +x, under the cable around k = 28
+        frame = r.render(k / 30, {"robot": truth}, index=k, velocities={"robot": (0.27, 0.0, 0.0)})
+        (m,) = loc.measure(frame)
+        if m.pose is not None and m.confidence >= TRUST:
+            # whenever it claims to know, it is right: no jump onto anything else
+            assert math.hypot(m.pose.x_m - truth.x_m, m.pose.y_m - truth.y_m) < 0.004, k
+            seen_after |= truth.x_m > 0.15
+        elif abs(truth.x_m) < 0.05:
+            seen_hidden = True
+    assert seen_hidden and seen_after

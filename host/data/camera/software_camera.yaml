@@ -22,3 +22,6 @@ distractors:
   - {shape: rect, x_m: -0.65, y_m: -0.45, size_m: [0.21, 0.15], bgr: [190, 95, 35], angle_rad: 0.3}
   - {shape: disc, x_m: -0.55, y_m: 0.5, size_m: [0.017], bgr: [40, 165, 50]}
   - {shape: rect, x_m: 0.5, y_m: -0.5, size_m: [0.14, 0.012], bgr: [200, 100, 30], angle_rad: -0.8}
+  # An occluder above the robots (height_m > marker height) hides the marker as it passes
+  # below, e.g. a cable across the table (uncomment to exercise loss and re-acquisition):
+  # - {shape: rect, x_m: 0.0, y_m: 0.0, size_m: [0.06, 2.0], bgr: [40, 40, 45], height_m: 0.3}
