@@ -174,3 +174,17 @@ def test_collecting_views_from_a_camera_source(tmp_path):
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["views_used"] >= 10 and abs(s["rms"] - EXPECTED_RMS) < 0.05
     assert len(list((tmp_path / "views").glob("*.png"))) == s["views_used"]
+
+
+def test_colour_bounds_of_a_red_patch_wrap_through_hue_zero():
+    import cv2
+
+    rng = np.random.default_rng(0)
+    img = np.full((60, 60, 3), 200, np.uint8)
+    cv2.circle(img, (30, 30), 10, (40, 30, 210), -1)  # red, hue ~ 177..2 with noise
+    img = np.clip(img + rng.normal(0, 6, img.shape), 0, 255).astype(np.uint8)
+    mask = np.zeros((60, 60), np.uint8)
+    cv2.circle(mask, (30, 30), 7, 255, -1)
+    res = learn_bounds(img, mask)
+    assert res.bounds.wraps
+    assert res.patch_inside > 0.98 and res.background_inside < 0.01
