@@ -111,7 +111,7 @@ def _scene(cfg, n: int, seed: int, measure_reference: bool) -> dict[str, Any]:
                 confident += 1
                 for o, t in zip((res.front, res.rear), truth_uv):
                     px.append(math.hypot(o.uv_px[0] - t[0], o.uv_px[1] - t[1]))
-                loc_res = loc._to_floor(robot, res, f.capture_time_s)
+                loc_res = loc.to_floor(robot, res, f.capture_time_s)
                 p, tr = loc_res.measurement.pose, f.truth["poses"]["robot"]
                 head.append(math.degrees(math.atan2(math.sin(p.theta_rad - tr.theta_rad), math.cos(p.theta_rad - tr.theta_rad))))
                 pos.append(1000 * math.hypot(p.x_m - tr.x_m, p.y_m - tr.y_m))

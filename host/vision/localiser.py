@@ -57,20 +57,21 @@ class Localiser:
         if not self._size_checked and self.model is not None:
             self.model.intrinsics.check_image_size(image.shape[1], image.shape[0])
             self._size_checked = True
-        return [self._to_floor(t.marker, t.update(image, capture_time_s), capture_time_s) for t in self.trackers]
+        return [self.to_floor(t.marker, t.update(image, capture_time_s), capture_time_s) for t in self.trackers]
 
-    def _to_floor(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
+    def to_floor(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
+        """Floor pose of one robot from its pixel result (undistorts only the patch centres)."""
         if not res.found or res.centre_px is None:
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, None))
         if self.model is None:  # pixels only (host track without a calibration)
             return Localisation(res, PoseMeasurement(t_s, None, res.confidence, robot.name, res.centre_px))
         if res.rear is None:
-            (x, y), = self.model.pixel_to_floor(np.array([res.front.uv_px]), robot.height_m)
+            (x, y), = self.model.pixelto_floor(np.array([res.front.uv_px]), robot.height_m)
             if not (math.isfinite(x) and math.isfinite(y)):
                 return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
             pose = Pose2D(float(x), float(y), float("nan"))
             return Localisation(res, PoseMeasurement(t_s, pose, res.confidence, robot.name, res.centre_px), (x, y))
-        pts = self.model.pixel_to_floor(np.array([res.front.uv_px, res.rear.uv_px]), robot.height_m)
+        pts = self.model.pixelto_floor(np.array([res.front.uv_px, res.rear.uv_px]), robot.height_m)
         (fx, fy), (rx, ry) = pts
         if not np.all(np.isfinite(pts)):
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
