@@ -66,12 +66,12 @@ class Localiser:
         if self.model is None:  # pixels only (host track without a calibration)
             return Localisation(res, PoseMeasurement(t_s, None, res.confidence, robot.name, res.centre_px))
         if res.rear is None:
-            (x, y), = self.model.pixelto_floor(np.array([res.front.uv_px]), robot.height_m)
+            (x, y), = self.model.pixel_to_floor(np.array([res.front.uv_px]), robot.height_m)
             if not (math.isfinite(x) and math.isfinite(y)):
                 return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
             pose = Pose2D(float(x), float(y), float("nan"))
             return Localisation(res, PoseMeasurement(t_s, pose, res.confidence, robot.name, res.centre_px), (x, y))
-        pts = self.model.pixelto_floor(np.array([res.front.uv_px, res.rear.uv_px]), robot.height_m)
+        pts = self.model.pixel_to_floor(np.array([res.front.uv_px, res.rear.uv_px]), robot.height_m)
         (fx, fy), (rx, ry) = pts
         if not np.all(np.isfinite(pts)):
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
