@@ -462,7 +462,10 @@ class MarkerTracker:
             )
             if res is not None:
                 u, v, area = res
-            obs.append(PatchObservation((u, v), area, exp, _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)))
+            q = _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)
+            if ox + bx <= 0 or oy + by <= 0 or ox + bx + bw >= w or oy + by + bh >= h:
+                q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
+            obs.append(PatchObservation((u, v), area, exp, q))
         return self._result(obs, pred)
 
     def _result(self, obs: list[PatchObservation], pred: list[Point] | None) -> TrackResult:

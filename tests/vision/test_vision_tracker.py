@@ -243,3 +243,11 @@ def test_driving_under_an_occluder_loses_and_refinds_without_jumping(sw_config):
         elif abs(truth.x_m) < 0.05:
             seen_hidden = True
     assert seen_hidden and seen_after
+
+
+def test_a_disc_cut_by_the_image_border_is_not_trusted(renderer, sw_config):
+    loc = Localiser(sw_config.camera, sw_config.markers)
+    frame = renderer.render(0.0, {"robot": Pose2D(1.0, 0.0, 0.0)}, index=1)  # front disc at u ≈ 637.6 of 640
+    for _ in range(2):
+        (m,) = loc.measure(frame)
+    assert m.pose is None or m.confidence < TRUST
