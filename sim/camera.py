@@ -508,6 +508,52 @@ class SoftwareCamera:
         self._pending.clear()
 
 
+class PoseHistory:
+    """Recent true poses of the simulated robots, interpolated at any past time.
+
+    The plant advances before the camera on each clock step, so when the camera asks for
+    the pose at a capture time inside the step just taken the plant is already past it.
+    Record the plant's poses each step (``record(t, poses)``) and pass the history itself
+    as ``truth_fn``: it interpolates linearly (headings along the shorter arc) and holds
+    the newest pose for later times.
+    """
+
+    def __init__(self, horizon_s: float = 1.0) -> None:
+        self.horizon_s = float(horizon_s)
+        self._t: list[float] = []
+        self._poses: list[Mapping[str, Pose2D]] = []
+
+    def record(self, t_s: float, poses: Mapping[str, Pose2D]) -> None:
+        if self._t and t_s <= self._t[-1]:
+            self._t[-1], self._poses[-1] = t_s, dict(poses)  # same instant: replace
+            return
+        self._t.append(float(t_s))
+        self._poses.append(dict(poses))
+        while len(self._t) > 2 and self._t[1] < t_s - self.horizon_s:
+            del self._t[0], self._poses[0]
+
+    def __call__(self, t_s: float) -> dict[str, Pose2D]:
+        if not self._t:
+            raise ValueError("no poses recorded yet: record the plant's pose before the clock advances")
+        if t_s <= self._t[0]:
+            return dict(self._poses[0])
+        if t_s >= self._t[-1]:
+            return dict(self._poses[-1])
+        import bisect
+
+        i = bisect.bisect_right(self._t, t_s)
+        t0, t1 = self._t[i - 1], self._t[i]
+        a = (t_s - t0) / (t1 - t0)
+        out = {}
+        for name, p0 in self._poses[i - 1].items():
+            p1 = self._poses[i].get(name, p0)
+            dth = math.atan2(math.sin(p1.theta_rad - p0.theta_rad), math.cos(p1.theta_rad - p0.theta_rad))
+            out[name] = Pose2D(
+                p0.x_m + a * (p1.x_m - p0.x_m), p0.y_m + a * (p1.y_m - p0.y_m), p0.theta_rad + a * dth
+            )
+        return out
+
+
 def _reference_to_marker(robot: RobotMarker, pose: Pose2D) -> Pose2D:
     """Reference point C → patch midpoint (C = midpoint + offset along the heading)."""
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)

@@ -110,3 +110,27 @@ def test_motion_blur_smears_along_the_motion(renderer):
     moving = renderer.render(0.0, {"robot": Pose2D(0.0, 0.0, 0.0)}, index=2, velocities={"robot": (3.0, 0.0, 0.0)})
     assert not np.array_equal(still.image, moving.image)
     assert still.truth["patch_px"] == moving.truth["patch_px"]
+
+
+def test_pose_history_gives_the_pose_at_a_past_capture_time(sw_config):
+    """The plant steps first; the camera asks for poses inside the step through the history."""
+    from sim.camera import PoseHistory
+
+    history = PoseHistory()
+    clock = VirtualClock()
+    state = {"t": 0.0}
+
+    def plant(t_from: float, t_to: float) -> None:  # registered before the camera
+        state["t"] = t_to
+        history.record(t_to, circle_truth(t_to))
+
+    clock.on_advance(plant)
+    history.record(0.0, circle_truth(0.0))
+    cam = SoftwareCamera(sw_config.with_(drop_probability=0.0), clock, history, seed=1)
+    for k in range(1, 40):
+        clock.sleep_until(k * 0.02)  # 20 ms steps: capture times fall inside steps
+    f = cam.read()
+    want = circle_truth(f.capture_time_s)["robot"]
+    got = f.truth["poses"]["robot"]
+    assert abs(got.x_m - want.x_m) < 1e-3 and abs(got.y_m - want.y_m) < 1e-3
+    assert abs(got.theta_rad - want.theta_rad) < 1e-3
