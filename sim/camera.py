@@ -28,6 +28,7 @@ the projected patch midpoint), ``visible`` (name → whole plate inside the imag
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -539,8 +540,6 @@ class PoseHistory:
             return dict(self._poses[0])
         if t_s >= self._t[-1]:
             return dict(self._poses[-1])
-        import bisect
-
         i = bisect.bisect_right(self._t, t_s)
         t0, t1 = self._t[i - 1], self._t[i]
         a = (t_s - t0) / (t1 - t0)
