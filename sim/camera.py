@@ -9,14 +9,15 @@ The image is formed the way a webcam forms it: the background (table with a wood
 texture, the floor around it, distractor objects) and the marker plate with its colour
 discs are painted through the same intrinsics, distortion, floor pose and marker height
 the tracker uses; edges are anti-aliased by the pixel's footprint (sub-pixel exact), the
-exposure smears moving markers (motion blur), the lens adds a Gaussian blur, a lighting
-gradient and an optional shadow band darken parts of the table, then sensor noise,
-8-bit quantisation and JPEG compression follow.
+exposure smears the moving discs (motion blur; the plate is painted at mid-exposure), the
+lens adds a Gaussian blur, a lighting gradient and an optional shadow band darken parts of
+the table, then sensor noise, 8-bit quantisation and JPEG compression follow.
 
-Speed (≥ 500 frames/s at 640×480): the static background is rendered once, with a small
-pool of independently noised + JPEG-compressed copies; per frame only the region around
-each marker is rendered, noised and JPEG-compressed on the 8×8 block grid, and pasted
-into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
+Speed (≥ 500 frames/s at 640×480; ~1000 measured): the static background is rendered
+once, with a small pool of independently noised + JPEG-compressed copies (so the noise
+away from the markers repeats every few frames); per frame only the region around each
+marker is rendered, noised with fresh noise and JPEG-compressed on the 8×8 block grid,
+and pasted into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
 so a frame's pixels do not depend on which other frames were read.
 
 Ground truth in ``Frame.truth``: ``poses`` (name → Pose2D of the reference point C),
@@ -27,6 +28,7 @@ the projected patch midpoint), ``visible`` (name → whole plate inside the imag
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +36,6 @@ from typing import Any, Callable, Mapping, Sequence
 
 import cv2
 import numpy as np
-import yaml
 
 from host.clock import VirtualClock
 from host.interfaces import Frame, Pose2D
@@ -46,7 +47,11 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "host" / "data" / "camera
 
 @dataclass(frozen=True)
 class Distractor:
-    """A static object on the floor (z = 0): a disc (``size_m = (radius,)``) or a rectangle."""
+    """A static object: a disc (``size_m = (radius,)``) or a rectangle (length, width).
+
+    At ``height_m = 0`` it lies on the floor and the robot drives over it; above the
+    markers' height (a cable, a lamp arm, a bridge) it hides whatever passes below it.
+    """
 
     shape: str  # "disc" or "rect"
     x_m: float
@@ -54,6 +59,7 @@ class Distractor:
     size_m: tuple[float, ...]  # (radius,) or (length, width)
     bgr: tuple[int, int, int]
     angle_rad: float = 0.0
+    height_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,7 @@ def load_software_camera_config(path: Path | None = None, **overrides: Any) -> S
                 size_m=tuple(float(v) for v in d["size_m"]),
                 bgr=tuple(int(v) for v in d["bgr"]),
                 angle_rad=float(d.get("angle_rad", 0.0)),
+                height_m=float(d.get("height_m", 0.0)),
             )
             for d in data.get("distractors", [])
         )
@@ -196,10 +203,25 @@ class MarkerRenderer:
         img = np.empty((self.height_px, self.width_px, 3), np.float32)
         for ch in range(3):
             img[..., ch] = (table * grain * cfg.table_bgr[ch] + (1 - table) * cfg.floor_bgr[ch]).astype(np.float32)
+        occ = np.zeros(img.shape[:2], np.float32)
+        occ_bgr = np.zeros(img.shape, np.float32)
         for d in cfg.distractors:
-            cov = self._shape_coverage(d.shape, x - d.x_m, y - d.y_m, d.angle_rad, d.size_m, foot)
-            img = img * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+            if d.height_m > 0:
+                xo, yo = self._plane(d.height_m)
+                cov = self._shape_coverage(d.shape, xo - d.x_m, yo - d.y_m, d.angle_rad, d.size_m, foot)
+                occ_bgr = occ_bgr * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+                occ = occ + cov * (1 - occ)
+            else:
+                cov = self._shape_coverage(d.shape, x - d.x_m, y - d.y_m, d.angle_rad, d.size_m, foot)
+                img = img * (1 - cov[..., None]) + cov[..., None] * np.asarray(d.bgr, np.float32)
+        # Occluders above the robots: kept as a layer to paint over the robots per frame.
+        self._occluder = None
+        if occ.any():
+            lit = occ_bgr * self._gain[..., None]
+            self._occluder = (occ[..., None], lit.astype(np.float32))
         img *= self._gain[..., None]
+        if self._occluder is not None:
+            img = img * (1 - self._occluder[0]) + self._occluder[0] * self._occluder[1]
         if cfg.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px)
         return img.astype(np.float32)
@@ -263,38 +285,58 @@ class MarkerRenderer:
         return u0, v0, u1, v1
 
     def _paint_robot(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
-        """Paint the plate and discs into ``img``, a float array covering exactly ``roi``."""
+        """Paint the plate and discs into ``img``, a float array covering exactly ``roi``.
+
+        The plate is painted at the middle of the exposure (its edges are not measured);
+        each disc is smeared over the exposure's sub-poses, computed only in a small box
+        around the disc: the per-pixel work is what bounds the frame rate.
+        """
         u0, v0, u1, v1 = roi
         sl = (slice(v0, v1), slice(u0, u1))
         x, y = self._plane(robot.height_m, sl)
-        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
-        layers: list[tuple[np.ndarray, tuple[int, int, int]]] = []
-        n = len(poses)
-        plate_cov = None
-        disc_cov = [None] * len(robot.patches)
-        for p in poses:
-            c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
-            dx, dy = x - p.x_m, y - p.y_m
-            lx = c * dx + s * dy
-            ly = -s * dx + c * dy
-            if robot.plate is not None:
-                cov = _ramp(robot.plate.length_m / 2 - np.abs(lx), foot) * _ramp(robot.plate.width_m / 2 - np.abs(ly), foot)
-                plate_cov = cov if plate_cov is None else plate_cov + cov
-            for i, patch in enumerate(robot.patches):
-                cov = _ramp(patch.radius_m - np.hypot(lx - patch.offset_m, ly), foot)
-                disc_cov[i] = cov if disc_cov[i] is None else disc_cov[i] + cov
-        if plate_cov is not None:
-            layers.append((plate_cov / n, robot.plate.bgr))
-        for i, patch in enumerate(robot.patches):
-            layers.append((disc_cov[i] / n, patch.bgr))
         gain = self._gain[sl]
-        for cov, bgr in layers:
+        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
+        mid = poses[len(poses) // 2]
+        if robot.plate is not None:
+            c, s = math.cos(mid.theta_rad), math.sin(mid.theta_rad)
+            dx, dy = x - mid.x_m, y - mid.y_m
+            cov = _ramp(robot.plate.length_m / 2 - np.abs(c * dx + s * dy), foot) * _ramp(
+                robot.plate.width_m / 2 - np.abs(-s * dx + c * dy), foot
+            )
+            self._composite(img, gain, cov, robot.plate.bgr)
+        # disc centres for every sub-pose, projected in one call
+        pts = [
+            [p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad), robot.height_m]
+            for patch in robot.patches
+            for p in poses
+        ]
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
+        h, w = v1 - v0, u1 - u0
+        for i, patch in enumerate(robot.patches):
+            r_px = patch.radius_m / foot + 3.0
+            bu0 = max(0, int(math.floor(uv[i, :, 0].min() - r_px)) - u0)
+            bv0 = max(0, int(math.floor(uv[i, :, 1].min() - r_px)) - v0)
+            bu1 = min(w, int(math.ceil(uv[i, :, 0].max() + r_px)) + 1 - u0)
+            bv1 = min(h, int(math.ceil(uv[i, :, 1].max() + r_px)) + 1 - v0)
+            if bu1 <= bu0 or bv1 <= bv0:
+                continue
+            bs = (slice(bv0, bv1), slice(bu0, bu1))
+            xb, yb = x[bs], y[bs]
+            cov = None
+            for p in poses:
+                cx = p.x_m + patch.offset_m * math.cos(p.theta_rad)
+                cy = p.y_m + patch.offset_m * math.sin(p.theta_rad)
+                k = _ramp(patch.radius_m - np.hypot(xb - cx, yb - cy), foot)
+                cov = k if cov is None else cov + k
             # Averaging coverage over the exposure is exact for a layer over a static
-            # background; between two moving layers it is a close approximation.
-            cov = cov.astype(np.float32)[..., None]
-            colour = np.asarray(bgr, np.float32) * gain[..., None]
-            img *= 1 - cov
-            img += cov * colour
+            # background; over the moving plate it is a close approximation.
+            self._composite(img[bs], gain[bs], cov / len(poses), patch.bgr)
+
+    @staticmethod
+    def _composite(img: np.ndarray, gain: np.ndarray, cov: np.ndarray, bgr: tuple[int, int, int]) -> None:
+        cov = cov.astype(np.float32)[..., None]
+        img *= 1 - cov
+        img += cov * (np.asarray(bgr, np.float32) * gain[..., None])
 
     def render(
         self,
@@ -347,6 +389,11 @@ class MarkerRenderer:
     def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
         """Paint into a ROI-sized float image (the clean background of that ROI), then blur."""
         self._paint_robot(patch, roi, robot, poses)
+        if self._occluder is not None:
+            u0, v0, u1, v1 = roi
+            occ, lit = self._occluder[0][v0:v1, u0:u1], self._occluder[1][v0:v1, u0:u1]
+            patch *= 1 - occ
+            patch += occ * lit
         if self.config.blur_sigma_px > 0:
             cv2.GaussianBlur(patch, (0, 0), self.config.blur_sigma_px, dst=patch)
 
@@ -460,6 +507,50 @@ class SoftwareCamera:
     def close(self) -> None:
         self._closed = True
         self._pending.clear()
+
+
+class PoseHistory:
+    """Recent true poses of the simulated robots, interpolated at any past time.
+
+    The plant advances before the camera on each clock step, so when the camera asks for
+    the pose at a capture time inside the step just taken the plant is already past it.
+    Record the plant's poses each step (``record(t, poses)``) and pass the history itself
+    as ``truth_fn``: it interpolates linearly (headings along the shorter arc) and holds
+    the newest pose for later times.
+    """
+
+    def __init__(self, horizon_s: float = 1.0) -> None:
+        self.horizon_s = float(horizon_s)
+        self._t: list[float] = []
+        self._poses: list[Mapping[str, Pose2D]] = []
+
+    def record(self, t_s: float, poses: Mapping[str, Pose2D]) -> None:
+        if self._t and t_s <= self._t[-1]:
+            self._t[-1], self._poses[-1] = t_s, dict(poses)  # same instant: replace
+            return
+        self._t.append(float(t_s))
+        self._poses.append(dict(poses))
+        while len(self._t) > 2 and self._t[1] < t_s - self.horizon_s:
+            del self._t[0], self._poses[0]
+
+    def __call__(self, t_s: float) -> dict[str, Pose2D]:
+        if not self._t:
+            raise ValueError("no poses recorded yet: record the plant's pose before the clock advances")
+        if t_s <= self._t[0]:
+            return dict(self._poses[0])
+        if t_s >= self._t[-1]:
+            return dict(self._poses[-1])
+        i = bisect.bisect_right(self._t, t_s)
+        t0, t1 = self._t[i - 1], self._t[i]
+        a = (t_s - t0) / (t1 - t0)
+        out = {}
+        for name, p0 in self._poses[i - 1].items():
+            p1 = self._poses[i].get(name, p0)
+            dth = math.atan2(math.sin(p1.theta_rad - p0.theta_rad), math.cos(p1.theta_rad - p0.theta_rad))
+            out[name] = Pose2D(
+                p0.x_m + a * (p1.x_m - p0.x_m), p0.y_m + a * (p1.y_m - p0.y_m), p0.theta_rad + a * dth
+            )
+        return out
 
 
 def _reference_to_marker(robot: RobotMarker, pose: Pose2D) -> Pose2D:

@@ -57,9 +57,10 @@ class Localiser:
         if not self._size_checked and self.model is not None:
             self.model.intrinsics.check_image_size(image.shape[1], image.shape[0])
             self._size_checked = True
-        return [self._to_floor(t.marker, t.update(image, capture_time_s), capture_time_s) for t in self.trackers]
+        return [self.to_floor(t.marker, t.update(image, capture_time_s), capture_time_s) for t in self.trackers]
 
-    def _to_floor(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
+    def to_floor(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
+        """Floor pose of one robot from its pixel result (undistorts only the patch centres)."""
         if not res.found or res.centre_px is None:
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, None))
         if self.model is None:  # pixels only (host track without a calibration)

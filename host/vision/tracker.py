@@ -4,17 +4,19 @@ Per frame and robot:
 
 * **Tracking** (the fast path): predict each patch from the last accepted measurements
   (constant velocity in the image), convert only a small window around the prediction to
-  HSV, threshold it, label its blobs and pick the pair that fits (size, spacing, closeness
-  to the prediction).
-* **Acquisition** (only when lost): the same on a subsampled full frame, pairing every
-  front-colour blob with every rear-colour blob at the expected spacing; the winner is then
-  measured at full resolution like a tracked marker.
+  HSV and threshold each patch's box in it. One disc-sized blob is the common case; only
+  otherwise (a look-alike in the box, occlusion) are blobs separated and the nearest
+  plausible one (size, roundness) chosen.
+* **Acquisition** (only when lost): blobs of both colours on a nearest-neighbour
+  subsampled full frame, every front-colour blob paired with every rear-colour blob at the
+  expected spacing; the best few pairs are measured at full resolution like a tracked
+  marker and the most confident wins.
 * **Sub-pixel centroid**: the thresholded blob only says *where* to look. The centroid is a
   weighted mean where each pixel's weight is its fraction of patch colour, from projecting
   its BGR value on the line between the local background colour and the patch colour. An
   anti-aliased edge pixel half covered by the patch gets weight ≈ ½, which is what makes the
   centroid sub-pixel accurate (a binary mask is only good to a few tenths of a pixel).
-* **Confidence**: from the patch areas and the patch spacing against what the geometry
+* **Confidence**: from the patch areas, shapes and spacing against what the geometry
   predicts at that spot, and from the track state: a marker just (re-)acquired away from
   where it was is reported with confidence below 0.5 (``TENTATIVE``) until it has been
   seen consistently, so a look-alike object or a glitch never makes the pose jump.
@@ -26,7 +28,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -35,7 +37,6 @@ from host.vision.geometry import CameraModel
 from host.vision.marker import HsvBounds, RobotMarker
 
 log = logging.getLogger(__name__)
-
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ class TrackStatus(enum.Enum):
     TRACKING = "tracking"
 
 
-@dataclass
+@dataclass(slots=True)
 class PatchObservation:
     uv_px: tuple[float, float]
     area_px: float  # sum of patch-colour weights (≈ area in pixels)
@@ -70,7 +71,7 @@ class PatchObservation:
     shape_quality: float = 1.0  # 1 for a round, disc-filled blob; lower for strips and fragments
 
 
-@dataclass
+@dataclass(slots=True)
 class TrackResult:
     """What the tracker found for one robot in one frame (pixels)."""
 
@@ -119,17 +120,49 @@ def _blobs(mask: np.ndarray) -> list[tuple[int, int, int, int, int]]:
     return out
 
 
+SupportCache = dict  # (crop h, w, blob box) -> (support, ring) masks
+
+
+def _support_masks(h: int, w: int, bbox: tuple[int, int, int, int], cache: SupportCache | None) -> tuple[np.ndarray, np.ndarray]:
+    """The blob's bounding ellipse grown by 2 px, and its complement, in an h x w crop.
+
+    Drawing an ellipse is ~2x cheaper than a dilation and, unlike a square kernel, stays
+    off the plate's edge beside the disc. While tracking, a patch's box barely changes
+    from frame to frame, so the masks come from a small cache most of the time.
+    """
+    key = (h, w) + tuple(bbox)
+    if cache is not None:
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+    bx, by, bw, bh = bbox
+    support = np.zeros((h, w), np.uint8)
+    cv2.ellipse(support, ((bx + (bw - 1) * 0.5, by + (bh - 1) * 0.5), (bw + 4.0, bh + 4.0), 0.0), 255, -1)
+    masks = (support, cv2.bitwise_not(support))
+    if cache is not None:
+        if len(cache) > 256:
+            cache.clear()
+        cache[key] = masks
+    return masks
+
+
 def soft_centroid(
-    bgr: np.ndarray, blob: np.ndarray, x0: int, y0: int
+    bgr: np.ndarray,
+    blob: np.ndarray,
+    x0: int,
+    y0: int,
+    bbox: tuple[int, int, int, int] | None = None,
+    cache: SupportCache | None = None,
 ) -> tuple[float, float, float] | None:
     """Sub-pixel centroid of a blob from each pixel's fraction of patch colour.
 
     ``bgr`` is a small BGR crop around the blob (at least 4 px of margin), ``blob`` the
-    blob's binary mask in that crop, ``(x0, y0)`` the crop's origin in the frame.
+    blob's binary mask in that crop, ``(x0, y0)`` the crop's origin in the frame, ``bbox``
+    the blob's bounding box in the crop if the caller knows it.
     Returns (u, v, area) or None if the colours do not separate.
     """
-    support = cv2.dilate(blob, None, iterations=2)  # 5x5 square; 4x cheaper than an elliptic kernel
-    ring = cv2.bitwise_not(support)
+    h, w = blob.shape
+    support, ring = _support_masks(h, w, bbox if bbox is not None else cv2.boundingRect(blob), cache)
     # Mean, not median: a few floor pixels in the ring shift every weight by the same
     # affine amount, which moves the centroid of a symmetric support by almost nothing,
     # and cv2.mean is 10x cheaper than np.median here.
@@ -192,8 +225,8 @@ class ScaleMap:
         return rows[i][j]
 
     @property
-    def smallest_m_per_px(self) -> float | None:
-        """The finest scale (largest patches) is not what we need: the coarsest (smallest patches)."""
+    def coarsest_m_per_px(self) -> float | None:
+        """The largest metres-per-pixel anywhere in the image: where patches look smallest."""
         if self.grid is None:
             return None
         g = self.grid[np.isfinite(self.grid)]
@@ -250,10 +283,13 @@ class MarkerTracker:
         self.track = _Track()
         self.bounds = [p.hsv for p in marker.patches]
         self._needs_hsv = any(b.space == "hsv" for b in self.bounds)
+        # per patch: (bounds, simple box?) so the hot path calls inRange directly
+        self._simple = [not b.wraps for b in self.bounds]
+        self._support_cache: SupportCache = {}
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
-        coarse = self.scale.smallest_m_per_px
+        coarse = self.scale.coarsest_m_per_px
         r_px = marker.front.radius_m / coarse if coarse and marker.front.radius_m > 0 else None
         if self.config.subsample is not None:
             self.subsample = max(1, int(self.config.subsample))
@@ -276,12 +312,6 @@ class MarkerTracker:
         if mpp is None or not self._two:
             return None
         return self._spacing_m / mpp
-
-    def _radius_px(self, u: float, v: float) -> float:
-        mpp = self.scale.m_per_px(u, v)
-        if mpp is None or self.marker.front.radius_m <= 0:
-            return 8.0
-        return max(self._radii_m) / mpp
 
     # -- public ------------------------------------------------------------------------
     def reset(self) -> None:
@@ -398,7 +428,8 @@ class MarkerTracker:
             if bx1 - bx0 < 3 or by1 - by0 < 3:
                 return None
             bounds = self.bounds[i]
-            mask = colour_mask((win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1], bounds)
+            src = (win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1]
+            mask = cv2.inRange(src, bounds.low, bounds.high) if self._simple[i] else colour_mask(src, bounds)
             ox, oy = x0 + bx0, y0 + by0
             n = cv2.countNonZero(mask)
             if n == 0:
@@ -422,11 +453,19 @@ class MarkerTracker:
             cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
             cx0, cx1 = max(0, bx - 4), min(mw, bx + bw + 4)
             res = soft_centroid(
-                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1], mask[cy0:cy1, cx0:cx1], ox + cx0, oy + cy0
+                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1],
+                mask[cy0:cy1, cx0:cx1],
+                ox + cx0,
+                oy + cy0,
+                (bx - cx0, by - cy0, bw, bh),
+                self._support_cache,
             )
             if res is not None:
                 u, v, area = res
-            obs.append(PatchObservation((u, v), area, exp, _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)))
+            q = _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)
+            if ox + bx <= 0 or oy + by <= 0 or ox + bx + bw >= w or oy + by + bh >= h:
+                q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
+            obs.append(PatchObservation((u, v), area, exp, q))
         return self._result(obs, pred)
 
     def _result(self, obs: list[PatchObservation], pred: list[Point] | None) -> TrackResult:
@@ -526,19 +565,3 @@ class MarkerTracker:
                 scored.append((q, [(fb[5], fb[6]), (rb[5], rb[6])]))
         scored.sort(key=lambda p: -p[0])
         return [p for _, p in scored]
-
-    def _refine(self, image: np.ndarray, mask: np.ndarray, blob: Blob, origin: tuple[int, int], which: int) -> PatchObservation:
-        """Full-resolution sub-pixel centroid of a blob found in a window's colour mask."""
-        bx, by, bw, bh, area, u, v, _q = blob
-        x0, y0 = origin
-        lh, lw = mask.shape
-        pad = 4
-        # crop = blob bounding box + ring margin, in window coordinates (clipped to the window);
-        # another blob of the same colour within 4 px would be included: too close to tell apart
-        cy0, cy1 = max(0, by - pad), min(lh, by + bh + pad)
-        cx0, cx1 = max(0, bx - pad), min(lw, bx + bw + pad)
-        crop = image[y0 + cy0 : y0 + cy1, x0 + cx0 : x0 + cx1]
-        res = soft_centroid(crop, mask[cy0:cy1, cx0:cx1], x0 + cx0, y0 + cy0)
-        if res is not None:
-            u, v, area = res
-        return PatchObservation((u, v), area, self._expected_area(u, v, which))
