@@ -137,6 +137,7 @@ class VisionEstimator:
         self._q_diag = np.array([1e-8, 1e-8, 1e-8, c.accel_noise_m_s2**2, c.yaw_accel_noise_rad_s2**2,
                                  c.bias_walk_m_s3**2, c.bias_walk_rad_s3**2])
         self._r = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2])
+        self._a = model.a_matrix.tolist()
 
     # -------------------------------------------------------------- inputs
     def command_sent(self, t_s: float, duty: np.ndarray) -> None:
@@ -152,11 +153,14 @@ class VisionEstimator:
 
     # ----------------------------------------------------------- the filter
     def _f(self, X: np.ndarray, b_input: np.ndarray) -> np.ndarray:
-        """Ẋ for the input term b(duty) (computed once per input segment)."""
-        th, v, w = X[2], X[3], X[4]
+        """Ẋ for the input term b(duty) (computed once per input segment); scalar arithmetic,
+        as this runs twice per prediction step."""
+        _, _, th, v, w, b_v, b_w = X.tolist()
         c, s = math.cos(th), math.sin(th)
-        nu_dot = self.model.a_matrix @ X[3:5] + b_input + X[5:7]
-        return np.array([v * c - self.d_m * s * w, v * s + self.d_m * c * w, w, nu_dot[0], nu_dot[1], 0.0, 0.0])
+        (a00, a01), (a10, a11) = self._a
+        d = self.d_m
+        return np.array([v * c - d * s * w, v * s + d * c * w, w,
+                         a00 * v + a01 * w + b_input[0] + b_v, a10 * v + a11 * w + b_input[1] + b_w, 0.0, 0.0])
 
     def _jacobian(self, X: np.ndarray) -> np.ndarray:
         th, v, w, d = X[2], X[3], X[4], self.d_m
@@ -176,7 +180,7 @@ class VisionEstimator:
         inputs = self._inputs
         i = max(0, _last_index_at_or_before(inputs, t0))
         while t < t1 - 1e-12:
-            b_input = self.model.b_vector(inputs[i][1])
+            b_input = self.model.b_vector(inputs[i][1]).tolist()
             seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
             t_stop = min(t1, seg_end)
             while t < t_stop - 1e-12:

@@ -61,6 +61,10 @@ class Plant:
         self._m_nu_inv = np.linalg.inv(reduced_inertia(g.mass_kg, g.inertia_kg_m2, g.com_offset_m))
         self._b_nu = reduced_input_matrix(g)
         f = profile.friction
+        m = profile.actuator.motor if profile.actuator.kind == "dc_motor" else None
+        self._motor = None if m is None else (
+            (1 << m.pwm_bits) - 1, m.supply_v, m.driver_drop_v, m.back_emf_v_s_per_rad,
+            m.gear_efficiency * m.back_emf_v_s_per_rad / m.resistance_ohm, g.wheel_radius_m, g.half_track_m)
         self._consts = (g.wheel_radius_m, g.half_track_m, g.com_offset_m, f.viscous_nm_s_per_rad,
                         f.coulomb_nm, self._m_nu_inv[0, 0], self._m_nu_inv[1, 1])
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(16, int(history_s / max_step_s) + 2))
@@ -75,23 +79,18 @@ class Plant:
         return np.array(self._wheel_torque(float(duty[0]), float(duty[1]), float(nu[0]), float(nu[1])))
 
     def _wheel_torque(self, duty_r: float, duty_l: float, v: float, w: float) -> tuple[float, float]:
-        act = self.profile.actuator
         duty_r, duty_l = max(-1.0, min(1.0, duty_r)), max(-1.0, min(1.0, duty_l))
-        if act.kind == "torque":
-            return duty_r * act.torque_limit_nm, duty_l * act.torque_limit_nm
-        m = act.motor
-        assert m is not None
-        levels = (1 << m.pwm_bits) - 1
-        g = self.profile.geometry
-        out = []
-        for duty, speed in ((duty_r, (v + g.half_track_m * w) / g.wheel_radius_m),
-                            (duty_l, (v - g.half_track_m * w) / g.wheel_radius_m)):
-            duty = round(duty * levels) / levels  # the firmware's 8-bit compare register
-            # the bridge drops a fixed voltage while conducting: a dead band in duty
-            volts = math.copysign(max(0.0, abs(duty) * m.supply_v - m.driver_drop_v), duty)
-            current = (volts - m.back_emf_v_s_per_rad * speed) / m.resistance_ohm
-            out.append(m.gear_efficiency * m.back_emf_v_s_per_rad * current)
-        return out[0], out[1]
+        if self._motor is None:
+            limit = self.profile.actuator.torque_limit_nm
+            return duty_r * limit, duty_l * limit
+        levels, supply, drop, k_e, gain, r, half_track = self._motor
+        speed_r, speed_l = (v + half_track * w) / r, (v - half_track * w) / r
+        duty_r, duty_l = round(duty_r * levels) / levels, round(duty_l * levels) / levels  # 8-bit PWM
+        # the bridge drops a fixed voltage while conducting: a dead band in duty
+        volts_r = math.copysign(max(0.0, abs(duty_r) * supply - drop), duty_r)
+        volts_l = math.copysign(max(0.0, abs(duty_l) * supply - drop), duty_l)
+        # i = (V − k_e ω)/R, τ = η k_e i  (gain = η k_e / R)
+        return gain * (volts_r - k_e * speed_r), gain * (volts_l - k_e * speed_l)
 
     def _rates(self, t: float, theta: float, v: float, w: float, duty_r: float, duty_l: float
                ) -> tuple[float, float, float, float, float, float, float]:

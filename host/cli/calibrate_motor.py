@@ -18,6 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", action="store_true", help="run the step tests on the simulated robot")
     p.add_argument("--camera", help="bench camera (device index, file or URL)")
     p.add_argument("--port", help="bench link (serial device or socket:// URL)")
+    p.add_argument("--calibration", default=".", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run)")
+    p.add_argument("--yes", action="store_true", help="bench: start the step tests without asking")
     p.add_argument("--scenario", default="bench", help="scenario for the robot profile and sim (default bench)")
     p.add_argument("--feedback", choices=("vision", "state"), default="vision", help="sim: poses from the camera or the plant")
     p.add_argument("--duties", help="comma-separated duties to step through (default 0.45..1.0)")
@@ -33,8 +36,8 @@ def run(args: argparse.Namespace) -> int:
     from host.model import load_profile
     from host.scenario import load_scenario
 
-    if not args.sim:
-        raise CliError("motor calibration on the bench needs the firmware link: use --sim, or see docs/bench.md")
+    if not args.sim and not (args.camera and args.port):
+        raise CliError("give --camera and --port (the bench), or --sim")
     scenario = load_scenario(args.scenario)
     profile = load_profile(scenario.robot)
     if profile.actuator.kind != "dc_motor":
@@ -45,28 +48,42 @@ def run(args: argparse.Namespace) -> int:
             config = StepTestConfig(duties=tuple(float(d) for d in args.duties.split(",")))
         except ValueError:
             raise CliError(f"--duties '{args.duties}': give numbers like 0.4,0.6,0.8") from None
-    poses, link, clock, ends = _sim_pose_source(args, scenario, profile, load_gains(scenario.gains))
-    records = run_step_tests(clock, link, poses, config)
-    ends.close()
+    gains = load_gains(scenario.gains)
+    if args.sim:
+        poses, link, clock, ends = _sim_pose_source(args, scenario, profile, gains)
+    else:
+        poses, link, clock, ends = _bench_pose_source(args, scenario, profile, gains)
+    try:
+        records = run_step_tests(clock, link, poses, config)
+        telemetry = link.latest_telemetry()
+    finally:
+        ends.close()
     g, m = profile.geometry, profile.actuator.motor
-    fit = fit_motor(records, g.mass_kg, g.wheel_radius_m, m.supply_v)
+    # the battery as the firmware measured it during the steps (the profile's nominal otherwise)
+    supply_v = telemetry.battery_v if telemetry is not None and telemetry.battery_v > 3.0 else m.supply_v
+    fit = fit_motor(records, g.mass_kg, g.wheel_radius_m, supply_v)
     write_motor_file(args.output, fit, profile.name)
     summary = {"output": args.output, "back_emf_v_s_per_rad": fit.back_emf_v_s_per_rad,
                "dead_band_v": fit.dead_band_v, "resistance_over_efficiency_ohm": fit.resistance_over_efficiency_ohm,
                "time_constant_s": fit.time_constant_s, "speed_line_r2": fit.speed_line_r2,
                "position_rms_m": fit.position_rms_m, "steps_used": fit.steps_used}
-    # the plant's effective values (viscous and Coulomb friction fold into them, calibration/motor.py)
-    f = profile.friction
-    r_eta = m.resistance_ohm / m.gear_efficiency
-    k_eff = m.back_emf_v_s_per_rad + f.viscous_nm_s_per_rad * r_eta / m.back_emf_v_s_per_rad
-    summary["plant"] = {"back_emf_v_s_per_rad": k_eff, "dead_band_v": m.driver_drop_v + r_eta * f.coulomb_nm / m.back_emf_v_s_per_rad,
-                        "resistance_over_efficiency_ohm": k_eff * r_eta / m.back_emf_v_s_per_rad}
+    if args.sim:
+        summary["plant"] = _plant_effective(profile)
     if args.json:
         print(json.dumps(summary))
     else:
         for key, value in summary.items():
             print(f"{key:>32}: {value}")
     return 0
+
+
+def _plant_effective(profile) -> dict:
+    """The sim plant's effective values (viscous and Coulomb friction fold into them, calibration/motor.py)."""
+    m, f = profile.actuator.motor, profile.friction
+    r_eta = m.resistance_ohm / m.gear_efficiency
+    k_eff = m.back_emf_v_s_per_rad + f.viscous_nm_s_per_rad * r_eta / m.back_emf_v_s_per_rad
+    return {"back_emf_v_s_per_rad": k_eff, "dead_band_v": m.driver_drop_v + r_eta * f.coulomb_nm / m.back_emf_v_s_per_rad,
+            "resistance_over_efficiency_ohm": k_eff * r_eta / m.back_emf_v_s_per_rad}
 
 
 def _sim_pose_source(args, scenario, profile, gains):
@@ -91,3 +108,18 @@ def _sim_pose_source(args, scenario, profile, gains):
             return out
 
     return poses, ends.link, clock, ends
+
+
+def _bench_pose_source(args, scenario, profile, gains):
+    """The real robot: camera → tracker → floor poses; the firmware on --port (armed after asking)."""
+    from host.cli.compose import compose_bench
+    from host.cli.run import _confirm_with
+
+    ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, profile.actuator,
+                         _confirm_with(args))
+    feed = ends.feed
+
+    def poses():
+        return [(m.capture_time_s, m.pose) for m in feed.poll() if m.pose is not None]
+
+    return poses, ends.link, ends.clock, ends

@@ -12,7 +12,7 @@ tde:
   gain_min: 0.005
   gain_max: 0.3
   initial_gain: [0.0, 0.0, 0.0]
-  switching_gain: [0.25, 0.25, 0.25]
+  switching_gain: [0.2, 0.2, 0.2]
   boundary_layer: 0.0
   integral_limit: 0.2
 kinematic:
