@@ -65,7 +65,7 @@ class EstimatorConfig:
     bias_walk_m_s3: float = 0.5  # random walk of the lumped acceleration (disturbance) on v
     bias_walk_rad_s3: float = 2.0  # … on ω
     command_delay_s: float = 0.004  # command written → motors respond (host + link + firmware)
-    max_step_s: float = 0.01  # integration step of the prediction (the drive settles in ~75 ms)
+    max_step_s: float = 0.02  # Heun step of the prediction (the drive settles in ~75 ms: 0.3 % error)
     gate_sigma: float = 6.0  # reject a measurement further than this from the prediction
     reacquire_after_rejects: int = 5  # that many rejects in a row → restart from the measurement
     max_age_s: float = 0.25  # no accepted measurement for this long → the estimate is invalid
@@ -138,6 +138,8 @@ class VisionEstimator:
                                  c.bias_walk_m_s3**2, c.bias_walk_rad_s3**2])
         self._r = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2])
         self._a = model.a_matrix.tolist()
+        self._q_mat = np.diag(self._q_diag)
+        self._f_const_h: dict[float, np.ndarray] = {}  # the state-independent part of F, per step
 
     # -------------------------------------------------------------- inputs
     def command_sent(self, t_s: float, duty: np.ndarray) -> None:
@@ -162,15 +164,21 @@ class VisionEstimator:
         return np.array([v * c - d * s * w, v * s + d * c * w, w,
                          a00 * v + a01 * w + b_input[0] + b_v, a10 * v + a11 * w + b_input[1] + b_w, 0.0, 0.0])
 
-    def _jacobian(self, X: np.ndarray) -> np.ndarray:
-        th, v, w, d = X[2], X[3], X[4], self.d_m
+    def _transition(self, X: np.ndarray, h: float) -> np.ndarray:
+        """F = I + h ∂f/∂X (first order): only the kinematic rows depend on the state."""
+        _, _, th, v, w, _, _ = X.tolist()
+        d = self.d_m
         c, s = math.cos(th), math.sin(th)
-        F = np.zeros((7, 7))
-        F[0, 2], F[0, 3], F[0, 4] = -v * s - d * c * w, c, -d * s
-        F[1, 2], F[1, 3], F[1, 4] = v * c - d * s * w, s, d * c
-        F[2, 4] = 1.0
-        F[3:5, 3:5] = self.model.a_matrix
-        F[3:5, 5:7] = np.eye(2)
+        F = self._f_const_h.get(h)
+        if F is None:
+            F = np.eye(7)
+            F[2, 4] = h
+            F[3:5, 3:5] += h * self.model.a_matrix
+            F[3:5, 5:7] = h * np.eye(2)
+            self._f_const_h[h] = F
+        F = F.copy()
+        F[0, 2], F[0, 3], F[0, 4] = h * (-v * s - d * c * w), h * c, -h * d * s
+        F[1, 2], F[1, 3], F[1, 4] = h * (v * c - d * s * w), h * s, h * d * c
         return F
 
     def _propagate(self, t0: float, X: np.ndarray, P: np.ndarray | None, t1: float
@@ -188,8 +196,8 @@ class VisionEstimator:
                 k1 = self._f(X, b_input)
                 k2 = self._f(X + h * k1, b_input)
                 if P is not None:
-                    F = _EYE7 + h * self._jacobian(X)
-                    P = F @ P @ F.T + np.diag(self._q_diag) * h
+                    F = self._transition(X, h)
+                    P = F @ P @ F.T + self._q_mat * h
                 X = X + 0.5 * h * (k1 + k2)
                 t += h
             if t_stop == seg_end:

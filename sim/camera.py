@@ -143,7 +143,10 @@ def load_software_camera_config(path: Path | None = None, **overrides: Any) -> S
 # --------------------------------------------------------------------------- renderer
 def _ramp(signed_distance_m: np.ndarray, footprint_m: float) -> np.ndarray:
     """Area coverage of a pixel whose centre is ``signed_distance`` inside an edge."""
-    return np.clip(0.5 + signed_distance_m / footprint_m, 0.0, 1.0)
+    out = signed_distance_m * (1.0 / footprint_m)
+    out += 0.5
+    # in place, and minimum/maximum rather than np.clip: this runs a dozen times per frame
+    return np.minimum(np.maximum(out, 0.0, out=out), 1.0, out=out)
 
 
 class MarkerRenderer:
@@ -163,6 +166,7 @@ class MarkerRenderer:
         self._dx = rays[:, 0].reshape(h, w)
         self._dy = rays[:, 1].reshape(h, w)
         self._dz = rays[:, 2].reshape(h, w)
+        self._dx32, self._dy32, self._dz32 = (a.astype(np.float32) for a in (self._dx, self._dy, self._dz))
         self._c = cam._c.copy()
         self._gain = self._lighting_gain()
         self._clean_bg = self._render_background()  # float32 H×W×3, lit, no noise
@@ -173,11 +177,16 @@ class MarkerRenderer:
         self._noise_pool = rng.standard_normal(pool).astype(np.float32) * np.float32(config.noise_sigma_dn)
         self._bg_pool = [self._finish(self._clean_bg, rng) for _ in range(max(1, config.background_pool))]
         self._rect_cache: dict[float, float] = {}
+        self._foot_cache: dict[tuple[int, int, float], float] = {}
 
     # -- static parts ----------------------------------------------------------------
     def _plane(self, z_m: float, sl: tuple[slice, slice] = (slice(None), slice(None))) -> tuple[np.ndarray, np.ndarray]:
-        s = (z_m - self._c[2]) / self._dz[sl]
-        return self._c[0] + s * self._dx[sl], self._c[1] + s * self._dy[sl]
+        if sl == (slice(None), slice(None)):  # the whole frame (set-up): full precision
+            s = (z_m - self._c[2]) / self._dz
+            return self._c[0] + s * self._dx, self._c[1] + s * self._dy
+        # per-frame ROIs in float32: half the memory traffic; 1e-7 m is far below a pixel
+        s = np.float32(z_m - self._c[2]) / self._dz32[sl]
+        return np.float32(self._c[0]) + s * self._dx32[sl], np.float32(self._c[1]) + s * self._dy32[sl]
 
     def _lighting_gain(self) -> np.ndarray:
         li = self.config.lighting
@@ -264,19 +273,20 @@ class MarkerRenderer:
         names = ["front", "rear"][: len(robot.patches)] + ["centre"]
         return {n: (float(u), float(v)) for n, (u, v) in zip(names, uv)}
 
+    _ROI_DIRS = np.array([(math.cos(a), math.sin(a)) for a in np.linspace(0, 2 * math.pi, 8, endpoint=False)])
+
     def _roi(self, robot: RobotMarker, poses: Sequence[Pose2D]) -> tuple[int, int, int, int] | None:
         plate = robot.plate
         half = 0.5 * math.hypot(plate.length_m, plate.width_m) if plate else max(
             abs(p.offset_m) + p.radius_m for p in robot.patches
         )
-        pts = []
-        for p in poses:
-            for a in np.linspace(0, 2 * math.pi, 8, endpoint=False):
-                pts.append([p.x_m + half * math.cos(a), p.y_m + half * math.sin(a), robot.height_m])
-        uv = self.config.camera.floor_to_pixel(np.asarray(pts))
+        # eight points on a circle around each sub-pose, projected in one call
+        centres = np.array([(p.x_m, p.y_m) for p in poses])
+        ring = (centres[:, None, :] + half * self._ROI_DIRS[None, :, :]).reshape(-1, 2)
+        uv = self.config.camera.floor_to_pixel(np.column_stack([ring, np.full(len(ring), robot.height_m)]))
         pad = 3 + 3 * self.config.blur_sigma_px
-        u0, v0 = np.floor(uv.min(axis=0) - pad).astype(int)
-        u1, v1 = np.ceil(uv.max(axis=0) + pad).astype(int)
+        u0, v0 = (int(v) for v in np.floor(uv.min(axis=0) - pad))
+        u1, v1 = (int(v) for v in np.ceil(uv.max(axis=0) + pad))
         # JPEG works on 8×8 blocks of the full frame: keep the ROI on that grid.
         u0, v0 = max(0, (u0 // 8) * 8), max(0, (v0 // 8) * 8)
         u1, v1 = min(self.width_px, -(-u1 // 8) * 8), min(self.height_px, -(-v1 // 8) * 8)
@@ -295,7 +305,7 @@ class MarkerRenderer:
         sl = (slice(v0, v1), slice(u0, u1))
         x, y = self._plane(robot.height_m, sl)
         gain = self._gain[sl]
-        foot = self.config.camera.metres_per_pixel(((u0 + u1) / 2, (v0 + v1) / 2), robot.height_m)
+        foot = self._footprint_m((u0 + u1) / 2, (v0 + v1) / 2, robot.height_m)
         mid = poses[len(poses) // 2]
         if robot.plate is not None:
             c, s = math.cos(mid.theta_rad), math.sin(mid.theta_rad)
@@ -332,6 +342,15 @@ class MarkerRenderer:
             # background; over the moving plate it is a close approximation.
             self._composite(img[bs], gain[bs], cov / len(poses), patch.bgr)
 
+    def _footprint_m(self, u: float, v: float, z_m: float) -> float:
+        """Pixel size on the plane z (m/px), cached on a 16-px grid: it varies by < 1 % there."""
+        key = (int(u) // 16, int(v) // 16, z_m)
+        foot = self._foot_cache.get(key)
+        if foot is None:
+            foot = self._foot_cache[key] = self.config.camera.metres_per_pixel(
+                (key[0] * 16 + 8.0, key[1] * 16 + 8.0), z_m)
+        return foot
+
     @staticmethod
     def _composite(img: np.ndarray, gain: np.ndarray, cov: np.ndarray, bgr: tuple[int, int, int]) -> None:
         cov = cov.astype(np.float32)[..., None]
@@ -366,7 +385,8 @@ class MarkerRenderer:
             robot = cfg.markers.by_name(name)
             vel = (velocities or {}).get(name)
             if vel is not None and cfg.exposure_s > 0 and cfg.motion_samples > 1 and any(vel):
-                ts = np.linspace(-0.5, 0.5, cfg.motion_samples) * cfg.exposure_s
+                n = cfg.motion_samples
+                ts = [(k / (n - 1) - 0.5) * cfg.exposure_s for k in range(n)]
                 poses = [Pose2D(pose.x_m + vel[0] * t, pose.y_m + vel[1] * t, pose.theta_rad + vel[2] * t) for t in ts]
             else:
                 poses = [pose]

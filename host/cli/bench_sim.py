@@ -18,9 +18,10 @@ import tempfile
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
     p.add_argument("--firmware", default=None, help="pass --firmware to host run (model or avr)")
+    p.add_argument("--repeats", type=int, default=3, help="runs; medians are reported (the machine is noisy)")
 
 
-def run(args: argparse.Namespace) -> dict:
+def _one_run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "bench", "--feedback", "vision",
                 "--duration", str(args.duration), "--json", "--log", f"{tmp}/run"]
@@ -31,11 +32,20 @@ def run(args: argparse.Namespace) -> dict:
         from host.cli import CliError
 
         raise CliError(f"the sim run failed: {out.stderr.strip().splitlines()[-1] if out.stderr.strip() else out.returncode}")
-    s = json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run(args: argparse.Namespace) -> dict:
+    import statistics
+
+    runs = [_one_run(args) for _ in range(max(1, args.repeats))]
+    med = lambda key: statistics.median(r[key] for r in runs)  # noqa: E731
+    s = runs[0]  # the runs are deterministic: only the timings differ
     return {
-        "realtime_factor": round(s["realtime_factor"], 2),
-        "latency_ms_p50": round(s["host_ms_p50"], 3),
-        "latency_ms_p99": round(s["host_ms_p99"], 3),
+        "realtime_factor": round(med("realtime_factor"), 2),
+        "realtime_factor_runs": [round(r["realtime_factor"], 2) for r in runs],
+        "latency_ms_p50": round(med("host_ms_p50"), 3),
+        "latency_ms_p99": round(med("host_ms_p99"), 3),
         "vision_ms_p50": round(s.get("vision_ms_p50", float("nan")), 3),
         "capture_to_command_ms_p50": round(s.get("latency_ms_p50", float("nan")), 1),
         "rms_position_error_m": s["rms_position_error_m"],

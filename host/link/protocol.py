@@ -10,6 +10,8 @@ initial value 0xFFFF, no reflection, no final XOR (check value 0x29B1 for b"1234
 
 from __future__ import annotations
 
+import binascii
+
 import enum
 import struct
 from dataclasses import dataclass, field
@@ -89,7 +91,17 @@ class ProtocolError(ValueError):
 
 # ------------------------------------------------------------------------- CRC, COBS
 def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, MSB first, no final XOR)."""
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, MSB first, no final XOR).
+
+    The standard library's ``binascii.crc_hqx`` is exactly this CRC with the initial value
+    given (in C: 50x faster than a Python loop); the bitwise definition is
+    :func:`crc16_ccitt_false_bitwise`, and the tests check the two against the shared vectors.
+    """
+    return binascii.crc_hqx(data, crc)
+
+
+def crc16_ccitt_false_bitwise(data: bytes, crc: int = 0xFFFF) -> int:
+    """The CRC by its definition, bit by bit (the reference for :func:`crc16_ccitt_false`)."""
     for b in data:
         crc ^= b << 8
         for _ in range(8):
@@ -230,7 +242,7 @@ class FrameDecoder:
 
 
 def _make_crc_table() -> list[int]:
-    return [crc16_ccitt_false(bytes([i]), 0) for i in range(256)]
+    return [crc16_ccitt_false_bitwise(bytes([i]), 0) for i in range(256)]
 
 
 _CRC_TABLE = _make_crc_table()

@@ -64,3 +64,8 @@ def test_set_pwm_decodes_to_its_fields(r, l, seq):
     assert (m.type, m.seq) == (P.MsgType.SET_PWM, seq)
     assert int.from_bytes(m.body[:2], "little", signed=True) == r
     assert int.from_bytes(m.body[2:], "little", signed=True) == l
+
+
+@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
+def test_fast_crc_equals_the_bitwise_definition(data, init):
+    assert P.crc16_ccitt_false(data, init) == P.crc16_ccitt_false_bitwise(data, init)

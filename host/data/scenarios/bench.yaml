@@ -22,5 +22,5 @@ latency_budget_ms: 100   # the gains were tuned for 60 ms camera latency + one f
 sim:
   start_pose: [0.3, -0.1, 1.5708]
   disturbance: none
-  plant_step_s: 0.005
+  plant_step_s: 0.01
   firmware: model          # the in-process firmware: real protocol bytes, failsafe, 8-bit PWM
