@@ -235,10 +235,53 @@ class FrameDecoder:
         return None
 
     def feed(self, data: bytes) -> Iterator[Union[bytes, ProtocolError]]:
-        for b in data:
-            item = self.push(b)
-            if item is not None:
+        """Feed a chunk; yields what :meth:`push` would, byte by byte.
+
+        Whole frames inside the chunk take a fast path (split at the delimiters, decode, C CRC);
+        any frame the fast path does not accept is replayed through :meth:`push`, so errors are
+        classified exactly as the firmware's decoder does (tests check the equivalence).
+        """
+        data = bytes(data)
+        start = 0
+        if self._nbytes != 0:  # finish the frame in progress byte by byte
+            end = data.find(0)
+            if end < 0:
+                for b in data:
+                    self.push(b)
+                return
+            for b in data[: end + 1]:
+                item = self.push(b)
+                if item is not None:
+                    yield item
+            start = end + 1
+        *complete, rest = data[start:].split(b"\x00")
+        for encoded in complete:
+            if not encoded:
+                continue  # empty frame: ignored, as push() does
+            payload = _whole_frame(encoded)
+            if payload is None:
+                for b in encoded:
+                    self.push(b)
+                item = self.push(0)
+                assert item is not None
                 yield item
+            else:
+                yield payload
+        for b in rest:
+            self.push(b)
+
+
+def _whole_frame(encoded: bytes) -> bytes | None:
+    """The payload of one complete, valid encoded frame, else None (let push() say why)."""
+    if len(encoded) > MAX_ENCODED:
+        return None
+    try:
+        decoded = cobs_decode(encoded)
+    except ProtocolError:
+        return None
+    if not HEADER_LEN + CRC_LEN <= len(decoded) <= MAX_DECODED or crc16_ccitt_false(decoded) != 0:
+        return None
+    return decoded[:-CRC_LEN]
 
 
 def _make_crc_table() -> list[int]:

@@ -69,3 +69,29 @@ def test_set_pwm_decodes_to_its_fields(r, l, seq):
 @given(st.binary(max_size=300), st.integers(0, 0xFFFF))
 def test_fast_crc_equals_the_bitwise_definition(data, init):
     assert P.crc16_ccitt_false(data, init) == P.crc16_ccitt_false_bitwise(data, init)
+
+
+def _per_byte(stream: bytes):
+    dec, out = P.FrameDecoder(), []
+    for b in stream:
+        item = dec.push(b)
+        if item is not None:
+            out.append(item if isinstance(item, bytes) else ("error", item.code))
+    return out
+
+
+@given(st.lists(st.one_of(st.builds(lambda p: P.frame(p), st.binary(min_size=P.HEADER_LEN, max_size=P.MAX_PAYLOAD)),
+                          st.binary(max_size=40), st.binary(min_size=P.MAX_ENCODED - 2, max_size=P.MAX_ENCODED + 4)),
+                max_size=12),
+       st.lists(st.integers(1, 50), min_size=1, max_size=20))
+@settings(max_examples=300)
+def test_chunked_feed_equals_the_byte_by_byte_decoder(parts, cuts):
+    """The fast path of feed() must say exactly what the firmware's byte decoder says."""
+    stream = b"".join(parts)
+    dec, got, i, k = P.FrameDecoder(), [], 0, 0
+    while i < len(stream):
+        n = cuts[k % len(cuts)]
+        for item in dec.feed(stream[i:i + n]):
+            got.append(item if isinstance(item, bytes) else ("error", item.code))
+        i, k = i + n, k + 1
+    assert got == _per_byte(stream)
