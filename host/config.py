@@ -47,18 +47,26 @@ def resolve(kind: str, name_or_path: str | Path) -> Path:
     return path
 
 
-def load_yaml(path: Path) -> dict[str, Any]:
+def load_yaml(path: Path, what: str = "", fix: str = "",
+              error: type[ConfigError] = ConfigError) -> dict[str, Any]:
+    """A YAML mapping from ``path``; a missing or malformed file raises ``error`` with one line.
+
+    ``what`` names the kind of file and ``fix`` says what to do, e.g.
+    ``load_yaml(p, "floor pose", "run 'host calibrate floor'")``.
+    """
+    path = Path(path)
+    name = f"{what} file '{path}'" if what else f"'{path}'"
+    hint = f": {fix}" if fix else ""
+    if not path.is_file():
+        raise error(f"{name} not found{hint}")
     try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"file '{path}' not found") from None
-    except yaml.YAMLError as exc:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         where = getattr(exc, "problem_mark", None)
         at = f" at line {where.line + 1}" if where is not None else ""
-        raise ConfigError(f"'{path}' is not valid YAML{at}: fix the syntax") from None
+        raise error(f"{name} is not valid YAML{at}{hint or ': fix the syntax'}") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"'{path}' must hold a mapping of keys to values")
+        raise error(f"{name} is not a YAML mapping of keys to values{hint}")
     return data
 
 

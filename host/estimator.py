@@ -33,21 +33,29 @@ class StateEstimate:
 StateFn = Callable[[], tuple[np.ndarray, np.ndarray]]  # () -> (q, ν), true state now
 
 
+class BackwardDifference:
+    """q̈ over the last control period from successive q̇ (what TDE's eq. (11) needs)."""
+
+    def __init__(self) -> None:
+        self._prev: tuple[float, np.ndarray] | None = None
+
+    def __call__(self, t_s: float, q_dot: np.ndarray) -> np.ndarray:
+        prev, self._prev = self._prev, (t_s, q_dot)
+        if prev is None or t_s <= prev[0]:
+            return np.zeros(3)
+        return (q_dot - prev[1]) / (t_s - prev[0])
+
+
 class StateFeedbackEstimator:
     def __init__(self, state_fn: StateFn, com_offset_m: float) -> None:
         self.state_fn = state_fn
         self.d_m = com_offset_m
-        self._prev: tuple[float, np.ndarray] | None = None
+        self._accel = BackwardDifference()
 
     def estimate(self, t_s: float) -> StateEstimate:
         q, nu = self.state_fn()
         q_dot = velocity_map(q[2], self.d_m) @ nu
-        if self._prev is None or t_s <= self._prev[0]:
-            q_ddot = np.zeros(3)
-        else:
-            q_ddot = (q_dot - self._prev[1]) / (t_s - self._prev[0])
-        self._prev = (t_s, q_dot)
-        return StateEstimate(t_s, q.copy(), nu.copy(), q_dot, q_ddot)
+        return StateEstimate(t_s, q.copy(), nu.copy(), q_dot, self._accel(t_s, q_dot))
 
     def command_sent(self, t_s: float, duty: np.ndarray) -> None:
         """True state needs no input history."""
@@ -132,7 +140,7 @@ class VisionEstimator:
         self._rejects = 0
         self.accepted_in_a_row = 0
         self.stats = {"accepted": 0, "rejected": 0, "ignored": 0, "reacquired": 0}
-        self._prev_out: tuple[float, np.ndarray] | None = None
+        self._accel = BackwardDifference()
         c = config
         self._q_diag = np.array([1e-8, 1e-8, 1e-8, c.accel_noise_m_s2**2, c.yaw_accel_noise_rad_s2**2,
                                  c.bias_walk_m_s3**2, c.bias_walk_rad_s3**2])
@@ -259,11 +267,7 @@ class VisionEstimator:
         X, _ = self._propagate(t_a, X, None, horizon)
         q, nu = X[:3].copy(), X[3:5].copy()
         q_dot = velocity_map(q[2], self.d_m) @ nu
-        if self._prev_out is None or t_s <= self._prev_out[0]:
-            q_ddot = np.zeros(3)
-        else:
-            q_ddot = (q_dot - self._prev_out[1]) / (t_s - self._prev_out[0])
-        self._prev_out = (t_s, q_dot)
+        q_ddot = self._accel(t_s, q_dot)
         valid = (t_s - self._last_accept_s) <= self.config.max_age_s
         return StateEstimate(t_s, q, nu, q_dot, q_ddot, valid=valid)
 

@@ -31,6 +31,18 @@ class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+def print_summary(summary: dict, as_json: bool) -> None:
+    """A command's result: ``key: value`` lines, or (``--json``) one JSON line, last on stdout."""
+    import json
+
+    if as_json:
+        print(json.dumps(summary))
+        return
+    width = max((len(k) for k in summary), default=0)
+    for key, value in summary.items():
+        print(f"{key:>{width}}: {value}")
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse prints usage blocks; we print one line that names the problem and the fix."""
 

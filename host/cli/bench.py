@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 
 TARGETS = {
     "control": "controller and plant step time, real-time factor of the paper scenario",
@@ -40,10 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args._bench is None:
         raise CliError(f"benchmark '{args.target}' is not available in this version")
-    result = args._bench(args)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>24}: {value}")
+    from host.cli import print_summary
+
+    print_summary(args._bench(args), args.json)
     return 0

@@ -11,7 +11,6 @@ reports the plant's own (effective) values so the fit can be judged.
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,11 +68,9 @@ def run(args: argparse.Namespace) -> int:
                "position_rms_m": fit.position_rms_m, "steps_used": fit.steps_used}
     if args.sim:
         summary["plant"] = _plant_effective(profile)
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        for key, value in summary.items():
-            print(f"{key:>32}: {value}")
+    from host.cli import print_summary
+
+    print_summary(summary, args.json)
     return 0
 
 

@@ -29,6 +29,8 @@ import cv2
 import numpy as np
 import yaml
 
+from host.config import ConfigError, load_yaml
+
 log = logging.getLogger(__name__)
 
 FLOOR_FORMAT = "floor_pose"
@@ -39,23 +41,13 @@ FLOOR_VERSION = 1
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-12)
 
 
-class CalibrationFileError(ValueError):
+class CalibrationFileError(ConfigError):
     """A calibration file is missing, malformed or inconsistent (one-line message)."""
 
 
 # ------------------------------------------------------------------------- helpers
 def _read_yaml(path: Path, what: str, fix: str) -> dict[str, Any]:
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationFileError(f"{what} file '{path}' not found: {fix}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CalibrationFileError(f"{what} file '{path}' is not valid YAML ({first}): {fix}") from None
-    if not isinstance(data, dict):
-        raise CalibrationFileError(f"{what} file '{path}' is not a YAML mapping: {fix}")
-    return data
+    return load_yaml(Path(path), what, fix, error=CalibrationFileError)
 
 
 def _matrix(data: dict[str, Any], key: str, rows: int, cols: int, path: Path) -> np.ndarray:
