@@ -81,3 +81,24 @@ def timing_summary(cols: Mapping[str, np.ndarray], host_ms: list[float], tick_ti
         out["period_jitter_ms"] = float(np.std(dt) * 1e3)
         out["period_ms_max"] = float(np.max(dt) * 1e3)
     return out
+
+
+def timing_warnings(summary: Mapping[str, object], period_s: float) -> list[str]:
+    """What a user should hear about timing after a run (docs/bench.md, 'What the warnings mean')."""
+    out = []
+    frames = int(summary.get("frames", 0) or 0)
+    dropped = int(summary.get("frames_dropped", 0) or 0)
+    if frames and dropped > 0.05 * (frames + dropped):
+        out.append(f"{dropped} of {frames + dropped} camera frames were dropped (> 5 %): "
+                   "lower the resolution or the host's load")
+    steps = int(summary.get("steps", 0) or 0)
+    missed = int(summary.get("deadlines_missed", 0) or 0)
+    if steps and missed > 0.01 * steps:
+        out.append(f"{missed} of {steps} control steps took longer than the {period_s * 1e3:.0f} ms period "
+                   f"(host p99 {summary.get('host_ms_p99', float('nan')):.1f} ms)")
+    duration = float(summary.get("duration_s", 0.0) or 0.0)
+    if frames and duration > 0:
+        fps = frames / duration
+        if fps < 0.8 / period_s:
+            out.append(f"the camera delivered {fps:.1f} frames/s, the controller was tuned for {1 / period_s:.0f}")
+    return out

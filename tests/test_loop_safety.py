@@ -49,3 +49,15 @@ def test_nothing_moves_before_the_first_pose(host_cli, tmp_path):
     early = cols["t_s"] < 0.06  # the first frame arrives after the camera's 60 ms latency
     assert np.all(cols["moving"][early] == 0) and np.all(cols["duty_r"][early] == 0)
     assert "waiting for the first pose" in (run / "events.log").read_text()
+
+
+def test_timing_warnings_name_what_to_do():
+    from host.metrics import timing_warnings
+
+    w = timing_warnings({"frames": 300, "frames_dropped": 100, "steps": 400, "deadlines_missed": 40,
+                         "host_ms_p99": 45.0, "duration_s": 20.0}, 1 / 30)
+    assert any("dropped" in m and "resolution" in m for m in w)
+    assert any("longer than the 33 ms period" in m for m in w)
+    assert any("15.0 frames/s" in m for m in w)
+    assert timing_warnings({"frames": 600, "frames_dropped": 3, "steps": 600, "deadlines_missed": 0,
+                            "duration_s": 20.0}, 1 / 30) == []

@@ -89,6 +89,7 @@ def _run(args: argparse.Namespace) -> int:
     from host.cli.compose import compose_sim  # noqa: F401 (the sim is composed only for --sim)
     from host.control import load_gains, make_controller
     from host.loop import ControlLoop, LoopConfig
+    from host.metrics import timing_warnings
     from host.model import load_motor_fit, load_profile
     from host.runlog import RunLog, default_run_dir
     from host.scenario import load_scenario
@@ -147,6 +148,13 @@ def _run(args: argparse.Namespace) -> int:
         ends.close()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
+    if summary.get("frames") and summary.get("duration_s"):
+        summary["camera_fps_measured"] = summary["frames"] / summary["duration_s"]
+    warnings = timing_warnings(summary, period)
+    for msg in warnings:
+        log.warning(msg)
+        run_log.event(summary.get("duration_s", 0.0), "warning: " + msg)
+    summary["timing_warnings"] = warnings
     run_log.close(summary)
     _print_summary(args, summary, folder)
     return 0

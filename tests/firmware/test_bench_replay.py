@@ -111,3 +111,40 @@ def test_bench_refuses_to_arm_without_a_terminal_or_yes(built_firmware, recordin
         assert "not armed" in r.stderr.strip().splitlines()[-1]
     finally:
         fw.close()
+
+
+@pytest.mark.avr
+def test_sigterm_on_the_bench_stops_the_real_firmware_and_exits_0(built_firmware, recording, calibration_dir, tmp_path):
+    import signal
+    import time
+
+    from host.clock import WallClock
+    from host.link import LinkConfig, open_link
+    from sim.avr import AvrFirmware
+
+    fw = AvrFirmware(clock=None, realtime=True)
+    try:
+        run = tmp_path / "run"
+        proc = subprocess.Popen([sys.executable, "-m", "host.cli", "run", "--camera", str(recording), "--port",
+                                 fw.port_url, "--calibration", str(calibration_dir), "--yes", "--duration", "60",
+                                 "--log", str(run)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+        steps = run / "steps.csv"
+        for _ in range(400):  # bounded wait until the robot is being driven
+            if steps.is_file() and steps.read_text().count("\n") > 30:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        summary = json.loads((run / "summary.json").read_text())
+        assert summary["stop_reason"] == "interrupted"
+        assert steps.read_text().strip().count("\n") == summary["steps"]  # nothing lost from the log
+        link = open_link(fw.port_url, LinkConfig(), WallClock())
+        try:
+            tel = link.request_telemetry()
+            assert tel is not None and tel.state == FirmwareState.DISARMED
+            assert tel.duty.right == 0 and tel.duty.left == 0
+        finally:
+            link.close()
+    finally:
+        fw.close()
