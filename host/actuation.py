@@ -17,9 +17,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.control.base import ControlOutput
-from host.control.tde import saturate_wheels
 from host.interfaces import WheelDuty
 from host.model import Actuator, DcMotor
+
+
+def saturate_wheels(values: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
+    """Scale both wheels together so the larger is at the limit (keeps the curvature)."""
+    a, b = float(values[0]), float(values[1])
+    peak = max(abs(a), abs(b))
+    if peak <= limit:
+        return values, False
+    k = limit / peak
+    return np.array([a * k, b * k]), True
 
 
 @dataclass(frozen=True)
@@ -54,12 +63,13 @@ class Actuation:
     def _torque_drive(self, out: ControlOutput, wheel_speed: np.ndarray) -> ActuationResult:
         limit = self.actuator.torque_limit_nm * self.limits.duty_limit
         if out.torque_nm is not None:
-            torque = np.asarray(out.torque_nm, float)
+            torque = out.torque_nm
         else:
             torque = self.limits.speed_loop_gain_nm_s * (np.asarray(out.wheel_speed_rad_s) - wheel_speed)
         torque, saturated = saturate_wheels(torque, limit)
-        duty = torque / self.actuator.torque_limit_nm
-        return ActuationResult(WheelDuty(float(duty[0]), float(duty[1])), torque, saturated)
+        full_scale = self.actuator.torque_limit_nm
+        return ActuationResult(WheelDuty(float(torque[0]) / full_scale, float(torque[1]) / full_scale),
+                               torque, saturated)
 
     def _dc_motor(self, out: ControlOutput, wheel_speed: np.ndarray) -> ActuationResult:
         motor = self.actuator.motor

@@ -48,7 +48,9 @@ class VirtualClock:
     def sleep_until(self, t_s: float) -> None:
         target = float(t_s)
         while self._t < target:
-            step_end = target if self.max_step_s is None else min(target, self._t + self.max_step_s)
+            step_end = target
+            if self.max_step_s is not None and target - self._t > self.max_step_s * (1 + 1e-9):
+                step_end = self._t + self.max_step_s  # (a rounding-sized remainder is not a step)
             t_from, self._t = self._t, step_end
             for hook in self._hooks:
                 hook(t_from, self._t)

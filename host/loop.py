@@ -16,6 +16,7 @@ rules (docs/bench.md):
 
 from __future__ import annotations
 
+import array
 import logging
 import math
 import time
@@ -115,7 +116,9 @@ class ControlLoop:
         self._rearmed_at = -math.inf
         self._ref_t = 0.0  # reference time: advances only while the robot is driven
         self._last_t: float | None = None
-        self.rows: list[list[float]] = []
+        # every step's row, flat: an array of doubles is invisible to the garbage collector,
+        # where a list of lists would make each collection walk the whole run
+        self._rows = array.array("d")
         self.host_ms: list[float] = []  # wall time from tick to command written
         self.tick_times: list[float] = []
         self.stop_reason = "completed"
@@ -146,10 +149,11 @@ class ControlLoop:
             self.link.stop()
             self.run_log.flush()
         wall = time.perf_counter() - wall0
-        cols = {name: np.array([r[i] for r in self.rows], dtype=float) for i, name in enumerate(STEP_COLUMNS)}
+        table = np.frombuffer(self._rows, dtype=float).reshape(-1, len(STEP_COLUMNS))
+        cols = {name: table[:, i] for i, name in enumerate(STEP_COLUMNS)}
         summary = summarise(cols, cfg.settle_s)
         summary.update(timing_summary(cols, self.host_ms, self.tick_times, cfg.period_s))
-        summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if self.rows else 0.0
+        summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if len(table) else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")
         summary["stop_reason"] = self.stop_reason
         summary["safety_events"] = dict(self.events)
@@ -247,15 +251,16 @@ class ControlLoop:
         capture = self.capture_time_fn() if self.capture_time_fn else None
         latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan
         truth = self.truth_fn(t + t0) if self.truth_fn is not None else None
-        e_theta = math.remainder(ref.heading_rad - est.q[2], 2 * math.pi)
-        row = [t, *est.q, *est.q,
+        q = est.q.tolist()
+        (x_ref, y_ref) = ref.position_m.tolist()
+        e_theta = math.remainder(ref.heading_rad - q[2], 2 * math.pi)
+        row = [t, *q, *q,
                *((truth.x_m, truth.y_m, truth.theta_rad) if truth else _NAN3),
-               *ref.position_m, ref.heading_rad, ref.position_m[0] - est.q[0], ref.position_m[1] - est.q[1],
-               e_theta, *s, *k_hat, *torque, *requested, duty.right, duty.left, float(saturated),
-               float(est.valid), float(telemetry is None or telemetry.state == FirmwareState.ARMED),
-               latency_ms, float(moving)]
-        row = [float(v) for v in row]  # numpy scalars are slow to format
-        self.rows.append(row)
+               x_ref, y_ref, ref.heading_rad, x_ref - q[0], y_ref - q[1], e_theta, *s, *k_hat,
+               float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),
+               duty.right, duty.left, float(saturated), float(est.valid),
+               float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving)]
+        self._rows.extend(row)
         self.run_log.step(row)
         return True
 

@@ -134,12 +134,6 @@ def point_jacobian(theta_rad: float, d_m: float) -> np.ndarray:
     return np.array([[c, -d_m * s], [s, d_m * c]])
 
 
-def point_jacobian_solve(theta_rad: float, d_m: float, p_vec: np.ndarray) -> np.ndarray:
-    """J(θ)⁻¹ p in closed form (ν from a point velocity or acceleration): [c p₀ + s p₁, (c p₁ − s p₀)/d]."""
-    c, s = math.cos(theta_rad), math.sin(theta_rad)
-    return np.array([c * p_vec[0] + s * p_vec[1], (c * p_vec[1] - s * p_vec[0]) / d_m])
-
-
 def constraint_row(theta_rad: float, d_m: float) -> np.ndarray:
     """A(q) = [−sin θ, cos θ, −d]: A q̇ = 0 is no side slip at the axle."""
     return np.array([-np.sin(theta_rad), np.cos(theta_rad), -d_m])

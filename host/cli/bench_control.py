@@ -75,17 +75,20 @@ def run(args: argparse.Namespace) -> dict:
     import json
     import tempfile
 
-    with tempfile.TemporaryDirectory() as tmp:
-        out = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "paper",
-                              "--feedback", "state", "--duration", str(args.duration), "--json",
-                              "--log", f"{tmp}/run"], capture_output=True, text=True, check=True)
-    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    factors = []
+    for _ in range(3):  # the machine is noisy: the median of three runs
+        with tempfile.TemporaryDirectory() as tmp:
+            out = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "paper",
+                                  "--feedback", "state", "--duration", str(args.duration), "--json",
+                                  "--log", f"{tmp}/run"], capture_output=True, text=True, check=True)
+        factors.append(json.loads(out.stdout.strip().splitlines()[-1])["realtime_factor"])
     return {
         "controller_step_us": round(controller_us, 2),
         "plant_step_us": round(plant_us, 2),
         "reference_plant_step_us": round(reference_us, 2),
         "plant_speedup": round(reference_us / plant_us, 2),
-        "realtime_factor": round(summary["realtime_factor"], 2),
+        "realtime_factor": round(statistics.median(factors), 2),
+        "realtime_factor_runs": [round(f, 2) for f in factors],
         "sim_seconds": args.duration,
         "goals": {"controller_step_us": "<= 20", "realtime_factor": ">= 20"},
     }

@@ -27,23 +27,35 @@ class AdaptiveGainConfig:
 
 
 class AdaptiveSwitchingGain:
+    """K̂ per axis. Scalar arithmetic on purpose: two or three axes at 1 kHz, where numpy's
+    per-call overhead would dominate (``host bench control`` measures the step)."""
+
     def __init__(self, config: AdaptiveGainConfig) -> None:
         if config.gain_min <= 0 or config.gain_max <= config.gain_min:
             raise ValueError("need 0 < gain_min < gain_max")
         self.config = config
-        self.gain = np.clip(np.asarray(config.initial, float), config.gain_min, config.gain_max)
+        self._a = [float(v) for v in config.adapt_rate]
+        self._b = [float(v) for v in config.adapt_offset]
+        self._k = [min(max(float(v), config.gain_min), config.gain_max) for v in config.initial]
 
-    def rate(self, sliding_variable: np.ndarray) -> np.ndarray:
+    @property
+    def gain(self) -> np.ndarray:
+        return np.array(self._k)
+
+    def rate(self, sliding_variable) -> np.ndarray:
         """dk̂/dt of eq. (16)."""
-        c = self.config
-        gamma = 1.0 if float(np.abs(sliding_variable).max()) >= c.band else -1.0
-        return c.adapt_rate * (c.adapt_offset + np.abs(sliding_variable)) ** gamma * gamma
+        return np.array(self._rates([float(v) for v in sliding_variable]))
 
-    def update(self, sliding_variable: np.ndarray, dt_s: float, hold_growth: bool = False) -> np.ndarray:
+    def _rates(self, s: list[float]) -> list[float]:
+        if max(abs(v) for v in s) >= self.config.band:  # γ = +1: grow as a (b + |s|)
+            return [a * (b + abs(v)) for a, b, v in zip(self._a, self._b, s)]
+        return [-a / (b + abs(v)) for a, b, v in zip(self._a, self._b, s)]  # γ = −1: fall as a/(b + |s|)
+
+    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False) -> list[float]:
         """Advance the gain by one period (explicit Euler) and return it."""
-        rate = self.rate(sliding_variable)
+        rates = self._rates([float(v) for v in sliding_variable])
         if hold_growth:
-            rate = np.minimum(rate, 0.0)
-        c = self.config
-        self.gain = np.minimum(np.maximum(self.gain + dt_s * rate, c.gain_min), c.gain_max)
-        return self.gain
+            rates = [min(r, 0.0) for r in rates]
+        lo, hi = self.config.gain_min, self.config.gain_max
+        self._k = [min(max(k + dt_s * r, lo), hi) for k, r in zip(self._k, rates)]
+        return self._k

@@ -24,14 +24,14 @@ Two ways of applying it to a robot with two inputs (docs/controller.md):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
 from host.control.base import ControlInput, ControlOutput
-from host.model import (RobotGeometry, input_matrix, point_jacobian, point_jacobian_solve,
-                        reduced_input_matrix, wrap_angle)
+from host.model import RobotGeometry, input_matrix, reduced_input_matrix, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -59,18 +59,26 @@ class TdeGains:
 class ConstantSwitchingGain:
     """K̂ ≡ K: the SMC+TDE comparison of the paper (its reference [21])."""
 
-    def __init__(self, gain: np.ndarray) -> None:
-        self.gain = np.asarray(gain, float)
+    def __init__(self, gain) -> None:
+        self._k = [float(v) for v in gain]
 
-    def update(self, sliding_variable: np.ndarray, dt_s: float, hold_growth: bool = False) -> np.ndarray:
-        return self.gain
+    @property
+    def gain(self) -> np.ndarray:
+        return np.array(self._k)
+
+    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False) -> list[float]:
+        return self._k
 
 
 class TdeSlidingLaw:
-    """Eqs. (8), (11), (15) on an n-D output, with conditional integration (anti-windup)."""
+    """Eqs. (8), (11), (15) on an n-D output, with conditional integration (anti-windup).
+
+    Vectors are lists of floats, one entry per axis: scalar arithmetic keeps the step in
+    microseconds (``host bench control``), and each line below is one equation per axis.
+    """
 
     def __init__(self, gains: TdeGains, axes: list[int], period_s: float, adaptive: bool) -> None:
-        pick = lambda v: np.asarray(v, float)[axes]  # noqa: E731
+        pick = lambda v: [float(v[i]) for i in axes]  # noqa: E731
         self.k_p, self.k_d = pick(gains.k_p), pick(gains.k_d)
         self.period_s = period_s
         self.boundary_layer = gains.boundary_layer
@@ -78,37 +86,34 @@ class TdeSlidingLaw:
         self.reaching_rate = gains.reaching_rate_per_s
         if adaptive:
             self.gain: AdaptiveSwitchingGain | ConstantSwitchingGain = AdaptiveSwitchingGain(
-                AdaptiveGainConfig(pick(gains.adapt_rate), pick(gains.adapt_offset), gains.band,
-                                   gains.gain_min, gains.ceiling(period_s), pick(gains.initial_gain)))
+                AdaptiveGainConfig(np.array(pick(gains.adapt_rate)), np.array(pick(gains.adapt_offset)),
+                                   gains.band, gains.gain_min, gains.ceiling(period_s),
+                                   np.array(pick(gains.initial_gain))))
         else:
             self.gain = ConstantSwitchingGain(pick(gains.switching_gain))
-        self.error_integral = np.zeros(len(axes))
+        self.error_integral = [0.0] * len(axes)
         self.saturated = False
 
-    def switching(self, s: np.ndarray) -> np.ndarray:
+    def switching(self, s: list[float]) -> list[float]:
         if self.boundary_layer > 0:
-            return np.minimum(np.maximum(s / self.boundary_layer, -1.0), 1.0)
-        return np.where(s >= 0.0, 1.0, -1.0)  # eq. (17): sgn(0) = +1
+            return [min(max(v / self.boundary_layer, -1.0), 1.0) for v in s]
+        return [1.0 if v >= 0.0 else -1.0 for v in s]  # eq. (17): sgn(0) = +1
 
-    def acceleration_command(self, e: np.ndarray, e_dot: np.ndarray, accel_ref: np.ndarray,
-                             tde_estimate: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def acceleration_command(self, e: list[float], e_dot: list[float], accel_ref: list[float],
+                             tde_estimate: list[float]) -> tuple[list[float], list[float], list[float]]:
         """Returns (a, s, K̂) for this instant; ``tde_estimate`` is ĥ of eq. (11)."""
         if not self.saturated:
-            lim = self.integral_limit
-            self.error_integral = np.minimum(np.maximum(self.error_integral + e * self.period_s, -lim), lim)
-        s = e_dot + self.k_d * e + self.k_p * self.error_integral
-        k_hat = self.gain.update(s, self.period_s, hold_growth=self.saturated).copy()
-        a = (accel_ref + self.k_d * e_dot + self.k_p * e + k_hat * self.switching(s)
-             + self.reaching_rate * s - tde_estimate)
+            lim, T = self.integral_limit, self.period_s
+            self.error_integral = [min(max(i + x * T, -lim), lim) for i, x in zip(self.error_integral, e)]
+        # s = ė + K_D e + K_P ∫e                                                   eq. (8)
+        s = [ed + kd * x + kp * i for ed, x, kd, kp, i in zip(e_dot, e, self.k_d, self.k_p, self.error_integral)]
+        k_hat = list(self.gain.update(s, self.period_s, hold_growth=self.saturated))  # eq. (16)
+        lam = self.reaching_rate
+        # a = ÿ_d + K_D ė + K_P e + K̂ sgn(s) + Λ s − ĥ                           eq. (15) / M̄
+        a = [ar + kd * ed + kp * x + k * sw + lam * si - h
+             for ar, kd, ed, kp, x, k, sw, si, h in zip(accel_ref, self.k_d, e_dot, self.k_p, e, k_hat,
+                                                        self.switching(s), s, tde_estimate)]
         return a, s, k_hat
-
-
-def saturate_wheels(torque_nm: np.ndarray, limit_nm: float) -> tuple[np.ndarray, bool]:
-    """Scale both wheels together so the larger is at the limit (keeps the curvature)."""
-    peak = float(np.max(np.abs(torque_nm)))
-    if peak <= limit_nm:
-        return torque_nm, False
-    return torque_nm * (limit_nm / peak), True
 
 
 class TdeOutputController:
@@ -124,30 +129,41 @@ class TdeOutputController:
         m_bar = np.asarray(gains.nominal_inertia, float)
         # M̄_ν = Sᵀ M̄ S for M̄ = diag(m̄, m̄, Ī): diag(m̄, Ī + m̄ d²)
         self.m_bar_nu = np.diag([m_bar[0], m_bar[2] + m_bar[0] * self.d_m**2])
-        self.m_bar_nu_diag = np.diag(self.m_bar_nu).copy()
-        self.b_nu = reduced_input_matrix(geometry)
-        self.b_nu_inv = np.linalg.inv(self.b_nu)
+        self._m_v, self._m_w = float(self.m_bar_nu[0, 0]), float(self.m_bar_nu[1, 1])
+        self.b_nu = reduced_input_matrix(geometry)  # SᵀB = (1/r)[[1, 1], [L, −L]]
         self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
-        self._model_accel_prev = np.zeros(2)  # Ḡ(t−L) u(t−L): the nominal model's ÿ
+        self._model_accel_prev = [0.0, 0.0]  # Ḡ(t−L) u(t−L): the nominal model's ÿ
         self.tde_estimate = np.zeros(2)  # ĥ of the last step (for tests and logs)
         self._theta = 0.0
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
-        theta = float(x.q[2])
+        px, py, theta = x.q.tolist()
+        vx, vy, _ = x.q_dot.tolist()
+        ax, ay, _ = x.q_ddot_prev.tolist()
+        (rx, ry), (rvx, rvy) = ref.position_m.tolist(), ref.velocity_m_s.tolist()
         self._theta = theta
-        e = ref.position_m - x.q[:2]
-        e_dot = ref.velocity_m_s - x.q_dot[:2]
-        h_hat = x.q_ddot_prev[:2] - self._model_accel_prev  # eq. (11)
-        self.tde_estimate = h_hat
-        a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
-        u = self.m_bar_nu_diag * point_jacobian_solve(theta, self.d_m, a)  # u = Ḡ⁻¹ a
-        torque = self.b_nu_inv @ u
-        return ControlOutput(torque, None, s, k_hat)
+        e, e_dot = [rx - px, ry - py], [rvx - vx, rvy - vy]
+        h_hat = [ax - self._model_accel_prev[0], ay - self._model_accel_prev[1]]  # eq. (11)
+        self.tde_estimate = np.array(h_hat)
+        a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2.tolist(), h_hat)
+        # u = Ḡ⁻¹ a = M̄_ν J(θ)⁻¹ a, with J⁻¹ a = [c a₀ + s a₁, (c a₁ − s a₀)/d]
+        c, sn = math.cos(theta), math.sin(theta)
+        force = self._m_v * (c * a[0] + sn * a[1])
+        moment = self._m_w * (c * a[1] - sn * a[0]) / self.d_m
+        # τ = (SᵀB)⁻¹ u = (r/2) [F + M/L, F − M/L]
+        r, half_track = self.geometry.wheel_radius_m, self.geometry.half_track_m
+        torque = np.array([0.5 * r * (force + moment / half_track), 0.5 * r * (force - moment / half_track)])
+        return ControlOutput(torque, None, np.array(s), np.array(k_hat))
 
     def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
-        u = self.b_nu @ torque_nm
-        self._model_accel_prev = point_jacobian(self._theta, self.d_m) @ (u / self.m_bar_nu_diag)
+        tau_r, tau_l = float(torque_nm[0]), float(torque_nm[1])
+        r, half_track, d = self.geometry.wheel_radius_m, self.geometry.half_track_m, self.d_m
+        # ÿ the nominal model expects from u = SᵀB τ: J(θ) M̄_ν⁻¹ u
+        v_dot = (tau_r + tau_l) / r / self._m_v
+        w_dot = half_track * (tau_r - tau_l) / r / self._m_w
+        c, sn = math.cos(self._theta), math.sin(self._theta)
+        self._model_accel_prev = [c * v_dot - d * sn * w_dot, sn * v_dot + d * c * w_dot]
         self.law.saturated = saturated
 
 
@@ -170,12 +186,12 @@ class LiteralController:
         e_dot = np.array([*ref.velocity_m_s, ref.heading_rate_rad_s]) - x.q_dot
         accel_ref = np.array([*ref.acceleration_m_s2, ref.heading_accel_rad_s2])
         h_hat = x.q_ddot_prev - np.linalg.solve(self.m_bar, self._u_prev)  # eq. (11)
-        a, s, k_hat = self.law.acceleration_command(e, e_dot, accel_ref, h_hat)
-        big_u = self.m_bar @ a  # eq. (15)
+        a, s, k_hat = self.law.acceleration_command(e.tolist(), e_dot.tolist(), accel_ref.tolist(), h_hat.tolist())
+        big_u = self.m_bar @ np.array(a)  # eq. (15)
         b = input_matrix(float(x.q[2]), self.geometry)
         torque = np.linalg.lstsq(b, big_u, rcond=None)[0]  # B⁺ U
         self._theta = float(x.q[2])
-        return ControlOutput(torque, None, s, k_hat)
+        return ControlOutput(torque, None, np.array(s), np.array(k_hat))
 
     def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
         self._u_prev = input_matrix(self._theta, self.geometry) @ torque_nm
