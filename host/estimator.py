@@ -259,8 +259,9 @@ class VisionEstimator:
     def estimate(self, t_s: float) -> StateEstimate:
         for m in self.measurements():
             self._fuse(m)
-        if self._anchor is None:
-            return StateEstimate(t_s, np.zeros(3), np.zeros(2), np.zeros(3), np.zeros(3), valid=False)
+        if self._anchor is None:  # nothing seen yet: no pose at all
+            nan3 = np.full(3, np.nan)
+            return StateEstimate(t_s, nan3, np.full(2, np.nan), nan3, np.zeros(3), valid=False)
         t_a, X, _ = self._anchor
         # never extrapolate further than max_age past the last fusion: beyond it the pose is unknown
         horizon = min(t_s + self.config.command_delay_s, t_a + self.config.max_age_s)

@@ -95,7 +95,8 @@ class ControlLoop:
                  capture_time_fn: Callable[[], float | None] | None = None,
                  rearm: Callable[[], bool] | None = None,
                  accepted_in_a_row: Callable[[], int] | None = None,
-                 arrival_wall_fn: Callable[[], float | None] | None = None) -> None:
+                 arrival_wall_fn: Callable[[], float | None] | None = None,
+                 measured_fn: Callable[[], Pose2D | None] | None = None) -> None:
         self.config = config
         self.clock = clock
         self.pacer = pacer
@@ -112,6 +113,7 @@ class ControlLoop:
         self.rearm = rearm
         self.accepted_in_a_row = accepted_in_a_row
         self.arrival_wall_fn = arrival_wall_fn  # perf_counter when the newest frame arrived
+        self.measured_fn = measured_fn  # the newest raw measurement (None: the estimate is the state)
         self._seen_valid = False
         self._rearmed_at = -math.inf
         self._ref_t = 0.0  # reference time: advances only while the robot is driven
@@ -252,9 +254,11 @@ class ControlLoop:
         latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan
         truth = self.truth_fn(t + t0) if self.truth_fn is not None else None
         q = est.q.tolist()
+        measured = self.measured_fn() if self.measured_fn else None
+        q_meas = (measured.x_m, measured.y_m, measured.theta_rad) if measured else (q if not self.measured_fn else _NAN3)
         (x_ref, y_ref) = ref.position_m.tolist()
         e_theta = math.remainder(ref.heading_rad - q[2], 2 * math.pi)
-        row = [t, *q, *q,
+        row = [t, *q_meas, *q,
                *((truth.x_m, truth.y_m, truth.theta_rad) if truth else _NAN3),
                x_ref, y_ref, ref.heading_rad, x_ref - q[0], y_ref - q[1], e_theta, *s, *k_hat,
                float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),

@@ -13,7 +13,7 @@ import yaml
 
 STEP_COLUMNS = (
     "t_s",
-    "x_m", "y_m", "theta_rad",  # measured (state feedback: true; vision: the tracker's)
+    "x_m", "y_m", "theta_rad",  # measured (state feedback: true; vision: the newest tracker pose, NaN if lost)
     "x_est_m", "y_est_m", "theta_est_rad",  # the estimator's
     "x_true_m", "y_true_m", "theta_true_rad",  # ground truth (sim only, else empty)
     "x_ref_m", "y_ref_m", "theta_ref_rad",

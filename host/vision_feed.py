@@ -34,6 +34,7 @@ class VisionFeed:
         self.stats = FeedStats()
         self._last_index: int | None = None
         self._pending: list[PoseMeasurement] = []
+        self.last_measurement: PoseMeasurement | None = None  # the newest, for the run log
         self.ended = False
 
     def _take(self, frame: Frame) -> None:
@@ -50,6 +51,7 @@ class VisionFeed:
         if not found or found[0].pose is None:
             st.not_found += 1
             found = found or [PoseMeasurement(frame.capture_time_s, None, 0.0, self.robot)]
+        self.last_measurement = found[0]
         self._pending.extend(found)
 
     def poll(self) -> list[PoseMeasurement]:

@@ -33,6 +33,7 @@ class LoopEnds:
     capture_time_fn: Callable[[], float | None] | None = None
     accepted_in_a_row: Callable[[], int] | None = None
     arrival_wall_fn: Callable[[], float | None] | None = None
+    measured_fn: Callable[[], Pose2D | None] | None = None
     rearm: Callable[[], bool] | None = None
     described: dict[str, Any] = field(default_factory=dict)  # for config.yaml
     summary_extras: Callable[[], dict[str, Any]] = lambda: {}
@@ -196,6 +197,7 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
     ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
+    ends.measured_fn = lambda: feed.last_measurement.pose if feed.last_measurement else None
     ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
                                 "noise_sigma_dn": cam_cfg.noise_sigma_dn, "jpeg_quality": cam_cfg.jpeg_quality,
                                 "drop_probability": cam_cfg.drop_probability,
@@ -350,6 +352,7 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
     ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
+    ends.measured_fn = lambda: feed.last_measurement.pose if feed.last_measurement else None
 
     def extras() -> dict[str, Any]:
         st = feed.stats

@@ -141,7 +141,7 @@ def _run(args: argparse.Namespace) -> int:
                        Actuation(host_actuator), ends.link, trajectory, profile.geometry, run_log,
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
-                       arrival_wall_fn=ends.arrival_wall_fn)
+                       arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
     try:
         summary = loop.run()
     finally:
