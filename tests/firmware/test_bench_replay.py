@@ -74,10 +74,12 @@ def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, rec
 
         cols = read_steps(run)
         ok = cols["tracking"] > 0
-        radius = np.hypot(cols["x_est_m"][ok], cols["y_est_m"][ok])
-        # the estimate follows the recorded robot; the recording does not respond to the commands,
-        # which the estimator's input model expects, so allow a few centimetres of disagreement
-        assert np.max(np.abs(radius - RADIUS_M)) < 0.03
+        # the tracker's raw poses lie on the recorded circle (through MJPG and the camera model);
+        # the estimate is not checked here: the recording ignores the commands the EKF uses
+        seen = ~np.isnan(cols["x_m"])
+        assert seen.sum() >= 90
+        radius = np.hypot(cols["x_m"][seen], cols["y_m"][seen])
+        assert np.max(np.abs(radius - RADIUS_M)) < 0.005
         assert np.mean(cols["armed"][ok]) > 0.9  # the firmware said ARMED while we drove
         assert np.any(cols["duty_r"] != 0)
         # after the run: the host sent STOP, the firmware is disarmed with its motors off
