@@ -69,7 +69,7 @@ class Plant:
                         f.coulomb_nm, self._m_nu_inv[0, 0], self._m_nu_inv[1, 1])
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(16, int(history_s / max_step_s) + 2))
         self._history.append((0.0, tuple(float(v) for v in self.q)))
-        self.last_torque_nm = np.zeros(2)
+        self._last_torque = (0.0, 0.0)
 
     # ---------------------------------------------------------------- physics
     # Scalar arithmetic on purpose: these run four times per step, and numpy's per-call
@@ -92,54 +92,67 @@ class Plant:
         # i = (V − k_e ω)/R, τ = η k_e i  (gain = η k_e / R)
         return gain * (volts_r - k_e * speed_r), gain * (volts_l - k_e * speed_l)
 
-    def _rates(self, t: float, theta: float, v: float, w: float, duty_r: float, duty_l: float
-               ) -> tuple[float, float, float, float, float, float, float]:
-        """(ẋ, ẏ, θ̇, v̇, ω̇, τ_r, τ_l) at one instant."""
+    def _rates(self, theta: float, v: float, w: float, tau_r: float, tau_l: float,
+               dist: tuple[float, float, float]) -> tuple[float, float, float, float, float]:
+        """(ẋ, ẏ, θ̇, v̇, ω̇) at one instant, for wheel torques τ and the disturbance τ_d."""
         r, half_track, d, visc, coul, inv_m, inv_j = self._consts
-        tau_r, tau_l = self._wheel_torque(duty_r, duty_l, v, w)
         wr = (v + half_track * w) / r
         wl = (v - half_track * w) / r
         # Coulomb friction smoothed over 0.05 rad/s so the integrator stays non-stiff
         net_r = tau_r - visc * wr - coul * math.tanh(wr * 20.0)
         net_l = tau_l - visc * wl - coul * math.tanh(wl * 20.0)
         c, s = math.cos(theta), math.sin(theta)
-        fx, fy, mz = self.disturbance(t, self.q)
+        fx, fy, mz = dist
         # diag(m, I − m d²) ν̇ = SᵀB τ_net − Sᵀ τ_d
         force = (net_r + net_l) / r - (c * fx + s * fy)
         moment = half_track * (net_r - net_l) / r - (d * (c * fy - s * fx) + mz)
-        return (v * c - d * s * w, v * s + d * c * w, w, force * inv_m, moment * inv_j, tau_r, tau_l)
+        return (v * c - d * s * w, v * s + d * c * w, w, force * inv_m, moment * inv_j)
 
     def derivatives(self, t_s: float, q: np.ndarray, nu: np.ndarray, duty: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q̇, ν̇, τ) at one instant."""
-        r = self._rates(t_s, float(q[2]), float(nu[0]), float(nu[1]), float(duty[0]), float(duty[1]))
-        return np.array(r[:3]), np.array(r[3:5]), np.array(r[5:])
+        v, w = float(nu[0]), float(nu[1])
+        tau = self._wheel_torque(float(duty[0]), float(duty[1]), v, w)
+        r = self._rates(float(q[2]), v, w, *tau, self.disturbance(t_s, q))
+        return np.array(r[:3]), np.array(r[3:5]), np.array(tau)
 
-    def advance(self, t_to_s: float, duty: np.ndarray) -> None:
+    def advance(self, t_to_s: float, duty) -> None:
         """Integrate to ``t_to_s`` with the duty held (zero-order hold), classic RK4."""
         dr, dl = float(duty[0]), float(duty[1])
-        x, y, th = (float(v) for v in self.q)
-        v, w = float(self.nu[0]), float(self.nu[1])
+        x, y, th = self.q.tolist()
+        v, w = self.nu.tolist()
         t = self.t_s
-        rates = self._rates
+        rates, torque, dist = self._rates, self._wheel_torque, self.disturbance
+        constant_torque = self._motor is None  # an ideal torque drive: τ does not depend on speed
+        tau = torque(dr, dl, v, w)
         while t < t_to_s - 1e-12:
             h = min(self.max_step_s, t_to_s - t)
-            k1 = rates(t, th, v, w, dr, dl)
-            k2 = rates(t + h / 2, th + h / 2 * k1[2], v + h / 2 * k1[3], w + h / 2 * k1[4], dr, dl)
-            k3 = rates(t + h / 2, th + h / 2 * k2[2], v + h / 2 * k2[3], w + h / 2 * k2[4], dr, dl)
-            k4 = rates(t + h, th + h * k3[2], v + h * k3[3], w + h * k3[4], dr, dl)
+            d0, d_mid, d1 = dist(t, self.q), dist(t + h / 2, self.q), dist(t + h, self.q)
+            tau1 = tau if constant_torque else torque(dr, dl, v, w)
+            k1 = rates(th, v, w, *tau1, d0)
+            v2, w2 = v + h / 2 * k1[3], w + h / 2 * k1[4]
+            k2 = rates(th + h / 2 * k1[2], v2, w2, *(tau if constant_torque else torque(dr, dl, v2, w2)), d_mid)
+            v3, w3 = v + h / 2 * k2[3], w + h / 2 * k2[4]
+            k3 = rates(th + h / 2 * k2[2], v3, w3, *(tau if constant_torque else torque(dr, dl, v3, w3)), d_mid)
+            v4, w4 = v + h * k3[3], w + h * k3[4]
+            k4 = rates(th + h * k3[2], v4, w4, *(tau if constant_torque else torque(dr, dl, v4, w4)), d1)
             x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
             th += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
             v += h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
             w += h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
             t += h
-            self._tau = (k1[5], k1[6])
+            tau = tau1
             self._history.append((t, (x, y, th)))
         self.t_s = t
         self.q = np.array([x, y, th])
         self.nu = np.array([v, w])
-        self.last_torque_nm = np.array(getattr(self, "_tau", (0.0, 0.0)))
+        self._last_torque = tau
+
+    @property
+    def last_torque_nm(self) -> np.ndarray:
+        """Wheel torques at the start of the last integration step."""
+        return np.array(self._last_torque)
 
     # ------------------------------------------------------------- observers
     @property

@@ -54,7 +54,7 @@ class SimWorld:
         clock.on_advance(self._advance)
 
     def _advance(self, t_from: float, t_to: float) -> None:
-        self.plant.advance(t_to, np.array(self.motor_output.motor_duty()))
+        self.plant.advance(t_to, self.motor_output.motor_duty())
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.plant.q, self.plant.nu
