@@ -55,6 +55,8 @@ class MotorFit:
     resistance_over_efficiency_ohm: float
     supply_v: float
     time_constant_s: float  # one for all steps
+    response_delay_s: float  # command → motion seen on camera time stamps: if the camera's latency
+    #                          (capture_delay_s) is set right, only the link and the motor's start
     speed_line_r2: float  # R² of v_ss against duty
     position_rms_m: float  # RMS residual of the step-response fits
     steps_used: int
@@ -159,6 +161,7 @@ def fit_motor(records: list[StepRecord], mass_kg: float, wheel_radius_m: float, 
         resistance_over_efficiency_ohm=float(2.0 * tau * k_e**2 / (mass_kg * wheel_radius_m**2)),
         supply_v=float(supply_v),
         time_constant_s=tau,
+        response_delay_s=t_off,
         speed_line_r2=1.0 - ss_res / ss_tot,
         position_rms_m=float(np.sqrt(np.mean([s["rms_m"] ** 2 for s in per_step]))),
         steps_used=int(moving.sum()),
@@ -173,7 +176,8 @@ def write_motor_file(path: str | Path, fit: MotorFit, robot: str) -> None:
         "robot": robot,
         "motor": fit.to_motor_section(),
         "quality": {"speed_line_r2": round(fit.speed_line_r2, 5), "position_rms_m": fit.position_rms_m,
-                    "time_constant_s": fit.time_constant_s, "steps_used": fit.steps_used},
+                    "time_constant_s": fit.time_constant_s, "response_delay_s": fit.response_delay_s,
+                    "steps_used": fit.steps_used},
         "steps": fit.per_step,
     }
     with open(path, "w", encoding="utf-8") as fh:

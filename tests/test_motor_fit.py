@@ -17,7 +17,7 @@ from sim.direct_drive import DirectDrive
 from sim.world import SimWorld, WorldConfig
 
 
-def _camera_like_poses(world, clock, rng, sigma_m=0.0015, frame_s=1 / 30):
+def _camera_like_poses(world, clock, rng, sigma_m=0.0015, frame_s=1 / 30, stamp_late_s=0.0):
     last = [0.0]
 
     def poses():
@@ -25,7 +25,7 @@ def _camera_like_poses(world, clock, rng, sigma_m=0.0015, frame_s=1 / 30):
         while t + frame_s <= clock.now_s():
             t += frame_s
             p = world.plant.pose_at(t)
-            out.append((t, Pose2D(p.x_m + rng.normal(0, sigma_m), p.y_m + rng.normal(0, sigma_m),
+            out.append((t + stamp_late_s, Pose2D(p.x_m + rng.normal(0, sigma_m), p.y_m + rng.normal(0, sigma_m),
                                   p.theta_rad + rng.normal(0, 0.005))))
         last[0] = t
         return out
@@ -83,3 +83,15 @@ def test_a_file_that_is_not_a_motor_fit_is_refused(host_cli, tmp_path):
     bad.write_text("kind: something\n")
     r = host_cli("run", "--sim", "--motor", str(bad))
     assert r.returncode == 2 and "not a motor file" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_an_unconfigured_camera_latency_shows_up_as_response_delay():
+    """Frames stamped on arrival (latency not subtracted) look 60 ms late: the fit says so."""
+    prof = load_profile("bench")
+    clock, drive = VirtualClock(), DirectDrive()
+    world = SimWorld(prof, WorldConfig(start_pose=(0.0, 0.0, 0.4)), clock, drive)
+    drive.arm()
+    fit = fit_motor(run_step_tests(clock, drive, _camera_like_poses(world, clock, np.random.default_rng(0),
+                                                                   stamp_late_s=0.06)),
+                    prof.geometry.mass_kg, prof.geometry.wheel_radius_m, prof.actuator.motor.supply_v)
+    assert fit.response_delay_s == pytest.approx(0.06, abs=0.01)

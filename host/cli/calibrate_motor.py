@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     write_motor_file(args.output, fit, profile.name)
     summary = {"output": args.output, "back_emf_v_s_per_rad": fit.back_emf_v_s_per_rad,
                "dead_band_v": fit.dead_band_v, "resistance_over_efficiency_ohm": fit.resistance_over_efficiency_ohm,
-               "time_constant_s": fit.time_constant_s, "speed_line_r2": fit.speed_line_r2,
+               "time_constant_s": fit.time_constant_s, "response_delay_s": fit.response_delay_s,
+               "speed_line_r2": fit.speed_line_r2,
                "position_rms_m": fit.position_rms_m, "steps_used": fit.steps_used}
     if args.sim:
         summary["plant"] = _plant_effective(profile)
