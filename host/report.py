@@ -36,10 +36,14 @@ def draw_report(run_dirs: Sequence[str | Path], out_png: str | Path) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"{title}\n(a) path")
         ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.legend(loc="upper right", fontsize=8)
+        held = c["moving"] == 0 if "moving" in c else np.zeros_like(t, dtype=bool)
+        for row in range(1, 5):  # grey where the motors were held (tracking or link lost, not armed)
+            axes[row, col].fill_between(t, 0, 1, where=held, transform=axes[row, col].get_xaxis_transform(),
+                                        color="0.88", lw=0, label="_held")
         ax = axes[1, col]
         ax.plot(t, c["x_ref_m"] - x, label="e_x")
         ax.plot(t, c["y_ref_m"] - y, label="e_y")
-        ax.set_title("(b) position errors"), ax.set_ylabel("m"), ax.legend(fontsize=8)
+        ax.set_title("(b) position errors (grey: motion held)"), ax.set_ylabel("m"), ax.legend(fontsize=8)
         ax.set_yscale("symlog", linthresh=1e-3)
         ax = axes[2, col]
         ax.plot(t, c["tau_r_nm"], lw=0.6, label="τ_r")
