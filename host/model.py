@@ -14,7 +14,6 @@ Used by the controllers (nominal values) and by :mod:`sim.plant` (true values).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

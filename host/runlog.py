@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import numpy as np
 import yaml
 
 STEP_COLUMNS = (
@@ -81,8 +82,6 @@ def _plain(obj: Any) -> Any:
     """Dataclasses, tuples and numpy scalars → YAML/JSON-safe values."""
     import dataclasses
 
-    import numpy as np
-
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {k: _plain(v) for k, v in dataclasses.asdict(obj).items()}
     if isinstance(obj, Mapping):
@@ -96,10 +95,8 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
-def read_steps(folder: str | Path) -> dict[str, "np.ndarray"]:  # noqa: F821
+def read_steps(folder: str | Path) -> dict[str, np.ndarray]:
     """The step CSV as columns of floats (empty cells → NaN)."""
-    import numpy as np
-
     path = Path(folder) / "steps.csv"
     if not path.is_file():
         raise FileNotFoundError(f"'{folder}' is not a run folder (no steps.csv): give the folder a run wrote")

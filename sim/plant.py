@@ -19,8 +19,7 @@ from typing import Callable
 import numpy as np
 
 from host.interfaces import Pose2D
-from host.model import (RobotProfile, reduced_inertia, reduced_input_matrix, velocity_map,
-                        wheel_speeds)
+from host.model import RobotProfile, reduced_inertia, reduced_input_matrix, velocity_map
 
 Disturbance = Callable[[float, np.ndarray], tuple[float, float, float]]  # (t, q) -> τ_d [N, N, N·m]
 

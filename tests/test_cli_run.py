@@ -3,7 +3,6 @@
 import json
 from pathlib import Path
 
-import pytest
 
 
 def _one_line_error(r, *words):

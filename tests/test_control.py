@@ -8,7 +8,7 @@ import pytest
 from host.control import load_gains, make_controller
 from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
 from host.control.base import ControlInput
-from host.model import load_profile, point_jacobian, reduced_inertia, velocity_map, wheel_speeds
+from host.model import load_profile, point_jacobian, velocity_map
 from host.trajectory import Trajectory, TrajectoryConfig
 from sim.plant import Plant
 

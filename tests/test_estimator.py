@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from host.control import load_gains
 from host.estimator import EstimatorConfig, LinearInputModel, VisionEstimator

@@ -85,13 +85,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from host.actuation import Actuation
-    from host.cli.compose import compose_sim  # noqa: F401 (the sim is composed only for --sim)
+    from host.cli.compose import compose_bench, compose_sim  # sim is imported only inside compose_sim
     from host.control import load_gains, make_controller
-    from host.loop import ControlLoop, LoopConfig
-    from host.metrics import timing_warnings
     from host.model import load_motor_fit, load_profile
-    from host.runlog import RunLog, default_run_dir
     from host.scenario import load_scenario
     from host.trajectory import Trajectory, scaled_to_arena
 
@@ -116,11 +112,27 @@ def _run(args: argparse.Namespace) -> int:
         ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
                            args.firmware)
     else:
-        from host.cli.compose import compose_bench
-
         feedback = "vision"
         ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, host_actuator,
                              _confirm_with(args))
+
+    try:
+        summary, folder = _drive(args, ends, scenario, profile, gains, controller_name, feedback, period,
+                                 duration, traj_cfg, trajectory, host_actuator)
+    finally:
+        ends.close()  # STOP to the firmware, cameras released, whatever happened above
+    _print_summary(args, summary, folder)
+    return 0
+
+
+def _drive(args, ends, scenario, profile, gains, controller_name, feedback, period, duration, traj_cfg,
+           trajectory, host_actuator):
+    """Run the loop on composed ends; returns (summary, run folder)."""
+    from host.actuation import Actuation
+    from host.control import make_controller
+    from host.loop import ControlLoop, LoopConfig
+    from host.metrics import timing_warnings
+    from host.runlog import RunLog, default_run_dir
 
     folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
     resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
@@ -142,10 +154,7 @@ def _run(args: argparse.Namespace) -> int:
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
-    try:
-        summary = loop.run()
-    finally:
-        ends.close()
+    summary = loop.run()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     if summary.get("frames") and summary.get("duration_s"):
@@ -156,8 +165,7 @@ def _run(args: argparse.Namespace) -> int:
         run_log.event(summary.get("duration_s", 0.0), "warning: " + msg)
     summary["timing_warnings"] = warnings
     run_log.close(summary)
-    _print_summary(args, summary, folder)
-    return 0
+    return summary, folder
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:

@@ -241,7 +241,7 @@ Blob = tuple
 
 def _disc_likeness(b: Blob) -> float:
     """1 for a blob that fills its bounding box like a disc (pi/4) and is round, less otherwise."""
-    x, y, w, h, area = b[0], b[1], b[2], b[3], b[4]
+    w, h, area = b[2], b[3], b[4]
     if w <= 0 or h <= 0:
         return 0.0
     fill = area / (w * h) if area <= w * h else 1.0
