@@ -16,6 +16,6 @@ tde:
   boundary_layer: 0.0
   integral_limit: 0.2
 kinematic:
-  k_position: [1.5, 1.5]
+  k_position: [12.0, 12.0]   # the best-tuned: 16 starts to oscillate (docs/controller.md)
   max_speed_m_s: 0.4
   max_yaw_rate_rad_s: 4.0

@@ -15,6 +15,6 @@ tde:
   integral_limit: 1.0
   reaching_rate_per_s: 10
 kinematic:
-  k_position: [2.0, 2.0]
+  k_position: [5.0, 5.0]     # the best-tuned: 10 is unstable through the speed loop (docs/controller.md)
   max_speed_m_s: 3.0
   max_yaw_rate_rad_s: 6.0
