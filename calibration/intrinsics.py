@@ -90,13 +90,9 @@ class IntrinsicsResult:
 
 
 def read_gray(path: Path) -> np.ndarray:
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationError(f"image '{path}' not found: check the path or the glob")
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise CalibrationError(f"image '{path}' cannot be read as an image (unsupported or corrupt file)")
-    return img
+    from host.vision.sources import read_image
+
+    return read_image(path, grey=True)
 
 
 def find_corners(gray: np.ndarray, board: BoardSpec) -> np.ndarray | None:

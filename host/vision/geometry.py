@@ -50,6 +50,18 @@ def _read_yaml(path: Path, what: str, fix: str) -> dict[str, Any]:
     return load_yaml(Path(path), what, fix, error=CalibrationFileError)
 
 
+def read_versioned(path: Path, what: str, fix: str, file_format: str, max_version: int) -> dict[str, Any]:
+    """A project file with ``format:`` and ``version:`` keys; one-line errors for the wrong kind
+    of file or a version newer than this host reads."""
+    data = _read_yaml(path, what, fix)
+    if data.get("format") != file_format:
+        raise CalibrationFileError(f"'{path}' is not a {what} file (format: {file_format} missing): {fix}")
+    if int(data.get("version", 0)) > max_version:
+        raise CalibrationFileError(
+            f"{what} file '{path}' is version {data.get('version')}, this host reads up to {max_version}: update the host")
+    return data
+
+
 def _matrix(data: dict[str, Any], key: str, rows: int, cols: int, path: Path) -> np.ndarray:
     """A ROS-style matrix entry ``{rows, cols, data}`` (or a plain nested/flat list)."""
     entry = data.get(key)
@@ -230,13 +242,7 @@ class FloorPose:
     def load(path: Path) -> "FloorPose":
         path = Path(path)
         fix = "run 'host calibrate floor' (docs/calibration.md)"
-        data = _read_yaml(path, "floor pose", fix)
-        if data.get("format") != FLOOR_FORMAT:
-            raise CalibrationFileError(f"'{path}' is not a floor pose file (format: {FLOOR_FORMAT} missing): {fix}")
-        if int(data.get("version", 0)) > FLOOR_VERSION:
-            raise CalibrationFileError(
-                f"floor pose file '{path}' is version {data.get('version')}, this host reads up to {FLOOR_VERSION}: update the host"
-            )
+        data = read_versioned(path, "floor pose", fix, FLOOR_FORMAT, FLOOR_VERSION)
         try:
             rvec = np.asarray(data["rvec"], dtype=float).reshape(3)
             tvec = np.asarray(data["tvec_m"], dtype=float).reshape(3)

@@ -23,7 +23,7 @@ from typing import Any
 
 import yaml
 
-from host.vision.geometry import CalibrationFileError, _read_yaml
+from host.vision.geometry import CalibrationFileError, read_versioned
 
 MARKER_FORMAT = "markers"
 MARKER_VERSION = 1
@@ -147,11 +147,7 @@ class MarkerSet:
     def load(path: Path) -> "MarkerSet":
         path = Path(path)
         fix = "see docs/calibration.md for the marker file, 'host calibrate colour' writes the bounds"
-        data = _read_yaml(path, "marker", fix)
-        if data.get("format") != MARKER_FORMAT:
-            raise CalibrationFileError(f"'{path}' is not a marker file (format: {MARKER_FORMAT} missing): {fix}")
-        if int(data.get("version", 0)) > MARKER_VERSION:
-            raise CalibrationFileError(f"marker file '{path}' is version {data.get('version')}, this host reads up to {MARKER_VERSION}")
+        data = read_versioned(path, "marker", fix, MARKER_FORMAT, MARKER_VERSION)
         try:
             return MarkerSet.from_dict(data)
         except (KeyError, TypeError, ValueError) as exc:

@@ -262,12 +262,12 @@ def _missing(path: Path) -> Camera:
     raise CameraSourceError(f"image '{path}' not found")
 
 
-def read_image(path: str | Path) -> np.ndarray:
-    """One BGR image, with a one-line error when it cannot be read."""
+def read_image(path: str | Path, grey: bool = False) -> np.ndarray:
+    """One BGR (or ``grey``) image, with a one-line error when it cannot be read."""
     p = Path(path)
     if not p.is_file():
-        raise CameraSourceError(f"image '{p}' not found")
-    img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        raise CameraSourceError(f"image '{p}' not found: check the path or the glob")
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE if grey else cv2.IMREAD_COLOR)
     if img is None:
         raise CameraSourceError(f"image '{p}' cannot be read (corrupt or not an image)")
     return img

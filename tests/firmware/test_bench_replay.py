@@ -26,6 +26,20 @@ DATA = REPO / "host" / "data"
 RADIUS_M, FPS, SECONDS = 0.3, 30.0, 5.0
 
 
+def _assert_firmware_stopped(fw) -> None:
+    """Ask the firmware itself: DISARMED (a failsafe would say FAILSAFE) and both duties zero."""
+    from host.clock import WallClock
+    from host.link import LinkConfig, open_link
+
+    link = open_link(fw.port_url, LinkConfig(), WallClock())
+    try:
+        tel = link.request_telemetry()
+        assert tel is not None and tel.state == FirmwareState.DISARMED
+        assert tel.duty.right == 0 and tel.duty.left == 0
+    finally:
+        link.close()
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
     from sim.camera import MarkerRenderer, load_software_camera_config
@@ -56,8 +70,6 @@ def calibration_dir(tmp_path) -> Path:
 
 @pytest.mark.avr
 def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, recording, calibration_dir, tmp_path):
-    from host.clock import WallClock
-    from host.link import LinkConfig, open_link
     from sim.avr import AvrFirmware
 
     fw = AvrFirmware(clock=None, realtime=True)
@@ -83,13 +95,7 @@ def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, rec
         assert np.mean(cols["armed"][ok]) > 0.9  # the firmware said ARMED while we drove
         assert np.any(cols["duty_r"] != 0)
         # after the run: the host sent STOP, the firmware is disarmed with its motors off
-        link = open_link(fw.port_url, LinkConfig(), WallClock())
-        try:
-            tel = link.request_telemetry()
-            assert tel is not None and tel.state == FirmwareState.DISARMED
-            assert tel.duty.right == 0 and tel.duty.left == 0
-        finally:
-            link.close()
+        _assert_firmware_stopped(fw)
     finally:
         fw.close()
 
@@ -120,8 +126,6 @@ def test_sigterm_on_the_bench_stops_the_real_firmware_and_exits_0(built_firmware
     import signal
     import time
 
-    from host.clock import WallClock
-    from host.link import LinkConfig, open_link
     from sim.avr import AvrFirmware
 
     fw = AvrFirmware(clock=None, realtime=True)
@@ -141,12 +145,6 @@ def test_sigterm_on_the_bench_stops_the_real_firmware_and_exits_0(built_firmware
         summary = json.loads((run / "summary.json").read_text())
         assert summary["stop_reason"] == "interrupted"
         assert steps.read_text().strip().count("\n") == summary["steps"]  # nothing lost from the log
-        link = open_link(fw.port_url, LinkConfig(), WallClock())
-        try:
-            tel = link.request_telemetry()
-            assert tel is not None and tel.state == FirmwareState.DISARMED
-            assert tel.duty.right == 0 and tel.duty.left == 0
-        finally:
-            link.close()
+        _assert_firmware_stopped(fw)
     finally:
         fw.close()
