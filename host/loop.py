@@ -124,18 +124,27 @@ class ControlLoop:
         self.host_ms: list[float] = []  # wall time from tick to command written
         self.tick_times: list[float] = []
         self.stop_reason = "completed"
+        self.stop_requested = False
         self.events: dict[str, int] = {"tracking_lost": 0, "link_lost": 0, "link_not_armed": 0,
                                        "speed_limit": 0, "rearmed": 0}
         self._holding = False  # motion held (tracking lost / link not armed / speed)
         self._hold_reason = ""
 
     # ------------------------------------------------------------------ run
+    def request_stop(self) -> None:
+        """Ask the loop to stop after the current step (safe from a signal handler)."""
+        self.stop_requested = True
+
     def run(self) -> dict:
         cfg = self.config
         t0 = self.clock.now_s()
         wall0 = time.perf_counter()
         try:
             while True:
+                if self.stop_requested:  # Ctrl-C or SIGTERM, handled between steps: a step is whole
+                    self.stop_reason = "interrupted"
+                    self.run_log.event(self.clock.now_s() - t0, "interrupted: motors stopped")
+                    break
                 if not self.pacer.wait():
                     self.stop_reason = "camera ended"
                     break

@@ -3,6 +3,8 @@
 import json
 from pathlib import Path
 
+import pytest
+
 
 
 def _one_line_error(r, *words):
@@ -79,7 +81,8 @@ def test_sim_is_deterministic(host_cli, tmp_path):
     assert outs[0] == outs[1]
 
 
-def test_sigterm_stops_flushes_and_exits_0(tmp_path):
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_sigterm_and_ctrl_c_stop_flush_and_exit_0(tmp_path, signame):
     import signal
     import subprocess
     import sys
@@ -94,7 +97,7 @@ def test_sigterm_stops_flushes_and_exits_0(tmp_path):
         if steps.is_file() and steps.stat().st_size > 20000:
             break
         time.sleep(0.05)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(getattr(signal, signame))
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     summary = json.loads((run / "summary.json").read_text())

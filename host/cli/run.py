@@ -55,6 +55,7 @@ def _sigterm_as_interrupt() -> None:
 
 def _confirm_with(args: argparse.Namespace):
     """Ask on the terminal, or answer yes for ``--yes``; without a terminal, no."""
+    import signal
     import sys
 
     def confirm(question: str) -> bool:
@@ -63,9 +64,39 @@ def _confirm_with(args: argparse.Namespace):
         if not sys.stdin.isatty():
             print(f"{question} [no terminal to ask: pass --yes to arm]", file=sys.stderr)
             return False
-        return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+        # Ctrl-C at the prompt ends the run at once (the loop's handler would only set a flag)
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+        finally:
+            signal.signal(signal.SIGINT, previous)
 
     return confirm
+
+
+class _StopOnSignals:
+    """While the loop runs, Ctrl-C and SIGTERM ask it to stop between two steps (so the log and
+    the summary agree to the row); a second signal stops at once."""
+
+    def __init__(self, loop) -> None:
+        self.loop = loop
+
+    def _handler(self, signum, frame) -> None:  # noqa: ANN001
+        if self.loop.stop_requested:
+            raise KeyboardInterrupt
+        self.loop.request_stop()
+
+    def __enter__(self) -> "_StopOnSignals":
+        import signal
+
+        self._previous = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,7 +185,8 @@ def _drive(args, ends, scenario, profile, gains, controller_name, feedback, peri
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
-    summary = loop.run()
+    with _StopOnSignals(loop):
+        summary = loop.run()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     if summary.get("frames") and summary.get("duration_s"):
