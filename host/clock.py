@@ -32,8 +32,14 @@ class VirtualClock:
     the software camera renders and the simulated firmware runs its timers.
     """
 
-    def __init__(self, start_s: float = 0.0, max_step_s: float | None = None) -> None:
+    def __init__(self, start_s: float = 0.0, max_step_s: float | None = None,
+                 wall_speed: float | None = None) -> None:
         self._t = float(start_s)
+        # ``wall_speed``: never run ahead of the wall clock × this factor (1 = real time, for a
+        # user watching the live view); None runs as fast as the host can
+        self.wall_speed = wall_speed
+        self._wall0 = time.monotonic()
+        self._t_wall0 = self._t
         self._hooks: list[AdvanceHook] = []
         # long sleeps are cut into steps, so that (say) a firmware registered before the plant
         # switches its outputs within one step of a command, not one control period later
@@ -54,3 +60,7 @@ class VirtualClock:
             t_from, self._t = self._t, step_end
             for hook in self._hooks:
                 hook(t_from, self._t)
+        if self.wall_speed:
+            ahead = self._wall0 + (self._t - self._t_wall0) / self.wall_speed - time.monotonic()
+            if ahead > 0:
+                time.sleep(ahead)

@@ -21,7 +21,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -37,6 +37,10 @@ from host.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 _NAN3 = (math.nan, math.nan, math.nan)
+
+
+# sees every step's row (STEP_COLUMNS) after it is logged: progress, live view; must return quickly
+StepObserver = Callable[[Sequence[float]], None]
 
 
 class Estimator(Protocol):
@@ -129,6 +133,7 @@ class ControlLoop:
                                        "speed_limit": 0, "rearmed": 0}
         self._holding = False  # motion held (tracking lost / link not armed / speed)
         self._hold_reason = ""
+        self.step_observers: list[StepObserver] = []
 
     # ------------------------------------------------------------------ run
     def request_stop(self) -> None:
@@ -275,6 +280,8 @@ class ControlLoop:
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving)]
         self._rows.extend(row)
         self.run_log.step(row)
+        for observe in self.step_observers:
+            observe(row)
         return True
 
     def _outside_arena(self, q: np.ndarray) -> bool:

@@ -14,6 +14,8 @@ from typing import Callable
 from host.interfaces import Camera, EndOfStream, Frame, PoseMeasurement
 
 MeasureFn = Callable[[Frame], list[PoseMeasurement]]
+# sees every frame with the robot's measurement (recorder, live view); must return quickly
+FrameObserver = Callable[[Frame, PoseMeasurement], None]
 
 
 @dataclass
@@ -36,6 +38,7 @@ class VisionFeed:
         self._pending: list[PoseMeasurement] = []
         self.last_measurement: PoseMeasurement | None = None  # the newest, for the run log
         self.ended = False
+        self.frame_observers: list[FrameObserver] = []
 
     def _take(self, frame: Frame) -> None:
         st = self.stats
@@ -53,6 +56,8 @@ class VisionFeed:
             found = found or [PoseMeasurement(frame.capture_time_s, None, 0.0, self.robot)]
         self.last_measurement = found[0]
         self._pending.extend(found)
+        for observe in self.frame_observers:
+            observe(frame, found[0])
 
     def poll(self) -> list[PoseMeasurement]:
         """Measurements of the frames that arrived since the last call (non-blocking)."""

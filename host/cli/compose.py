@@ -39,6 +39,7 @@ class LoopEnds:
     summary_extras: Callable[[], dict[str, Any]] = lambda: {}
     closers: list[Callable[[], None]] = field(default_factory=list)
     feed: Any = None  # the VisionFeed, when poses come from a camera
+    localiser: Any = None  # its Localiser (camera model + markers): recording, live view
     world: Any = None  # the sim world (plant), in the sim
 
     def close(self) -> None:
@@ -66,11 +67,13 @@ FIRMWARES = ("ideal", "model", "avr")
 
 def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, period_s: float,
                 feedback: str, seed: int, fault_specs: list[str] | None = None,
-                host_actuator: Actuator | None = None, firmware: str | None = None) -> LoopEnds:
+                host_actuator: Actuator | None = None, firmware: str | None = None,
+                wall_speed: float | None = None) -> LoopEnds:
     """The sim's ends. ``host_actuator`` is the host's drive model (a fitted motor file);
     the plant always runs the profile's true one. ``firmware``: ``ideal`` (the paper's
     ideal drive), ``model`` (the in-process firmware, same bytes as the real one) or
-    ``avr`` (the real firmware in simavr); default: the scenario's."""
+    ``avr`` (the real firmware in simavr); default: the scenario's. ``wall_speed``: pace
+    the virtual clock to the wall clock × this factor (None: as fast as it goes)."""
     from host.clock import VirtualClock
     from sim.faults import FaultSchedule
     from sim.world import SimWorld, WorldConfig
@@ -78,7 +81,7 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
     faults = FaultSchedule.parse(list(scenario.sim.get("faults", [])) + list(fault_specs or []))
     world_cfg = dataclasses.replace(WorldConfig.from_scenario(scenario.sim), seed=seed)
     # the clock moves in plant steps, so a firmware (registered first) acts within one step
-    clock = VirtualClock(max_step_s=world_cfg.plant_step_s)
+    clock = VirtualClock(max_step_s=world_cfg.plant_step_s, wall_speed=wall_speed)
     firmware = firmware or scenario.sim.get("firmware", "ideal")
     link, motor_output, described_link, closers, rearm = _attach_firmware(firmware, clock, faults)
     world = SimWorld(profile, world_cfg, clock, motor_output)
@@ -194,6 +197,7 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
     ends.estimator = estimator
     ends.feed = feed
+    ends.localiser = localiser
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
     ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
@@ -347,7 +351,7 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
             return False
 
     ends = LoopEnds(clock, FramePacer(feed.wait_frame), estimator, link, rearm=rearm, closers=closers,
-                    feed=feed, described={"camera": camera_spec, "port": port, "firmware": info.firmware_version,
+                    feed=feed, localiser=localiser, described={"camera": camera_spec, "port": port, "firmware": info.firmware_version,
                                           "calibration": {k: str(v) for k, v in files.items()}})
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row

@@ -40,6 +40,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
+    p.add_argument("--record", action="store_true",
+                   help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
+    p.add_argument("--view", metavar="[HOST:]PORT",
+                   help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
+    p.add_argument("--speed", type=float, metavar="FACTOR",
+                   help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
 
 
@@ -107,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         return _run(args)
     if not args.camera or not args.port:
         raise CliError("the bench needs --camera and --port (or use --sim)")
-    for opt in ("fault", "firmware"):
+    for opt in ("fault", "firmware", "speed"):
         if getattr(args, opt):
             raise CliError(f"--{opt} is a sim option")
     if args.feedback == "state":
@@ -140,8 +146,11 @@ def _run(args: argparse.Namespace) -> int:
     # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
     host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
     if args.sim:
+        speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
+        if speed < 0:
+            raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
-                           args.firmware)
+                           args.firmware, wall_speed=speed or None)
     else:
         feedback = "vision"
         ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, host_actuator,
@@ -185,8 +194,13 @@ def _drive(args, ends, scenario, profile, gains, controller_name, feedback, peri
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
-    with _StopOnSignals(loop):
-        summary = loop.run()
+    attached = _attach_observers(args, ends, loop, folder, trajectory, duration)
+    try:
+        with _StopOnSignals(loop):
+            summary = loop.run()
+    finally:
+        for close in reversed(attached):
+            close()
     summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     if summary.get("frames") and summary.get("duration_s"):
@@ -198,6 +212,24 @@ def _drive(args, ends, scenario, profile, gains, controller_name, feedback, peri
     summary["timing_warnings"] = warnings
     run_log.close(summary)
     return summary, folder
+
+
+def _attach_observers(args, ends, loop, folder: Path, trajectory, duration_s: float) -> list:
+    """Recorder and live view: they watch the frames and the steps; returns their closers."""
+    closers = []
+    if args.record:
+        if ends.feed is None:
+            raise CliError("--record needs camera frames: add --feedback vision (the sim) or use the bench")
+        from host.recording import Recorder
+
+        recorder = Recorder(folder / "recording", ends.localiser, block_when_full=args.sim)
+        ends.feed.frame_observers.append(recorder.on_frame)
+        closers.append(recorder.close)
+    if args.view:
+        from host.cli.live_view import attach_view
+
+        closers.append(attach_view(args.view, ends, loop, trajectory, duration_s))
+    return closers
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
