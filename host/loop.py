@@ -134,6 +134,7 @@ class ControlLoop:
         self._holding = False  # motion held (tracking lost / link not armed / speed)
         self._hold_reason = ""
         self.step_observers: list[StepObserver] = []
+        self.t0_s: float | None = None  # clock time of the first step (set by run)
 
     # ------------------------------------------------------------------ run
     def request_stop(self) -> None:
@@ -142,7 +143,7 @@ class ControlLoop:
 
     def run(self) -> dict:
         cfg = self.config
-        t0 = self.clock.now_s()
+        t0 = self.t0_s = self.clock.now_s()  # step times in the log are relative to this
         wall0 = time.perf_counter()
         try:
             while True:
@@ -277,7 +278,8 @@ class ControlLoop:
                x_ref, y_ref, ref.heading_rad, x_ref - q[0], y_ref - q[1], e_theta, *s, *k_hat,
                float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),
                duty.right, duty.left, float(saturated), float(est.valid),
-               float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving)]
+               float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
+               telemetry.battery_v if telemetry is not None else math.nan]
         self._rows.extend(row)
         self.run_log.step(row)
         for observe in self.step_observers:

@@ -27,6 +27,7 @@ STEP_COLUMNS = (
     "saturated", "tracking", "armed",  # flags (0/1)
     "latency_ms",  # capture → command (vision only)
     "moving",  # 1 when the controller drove the motors, 0 while motion is held
+    "battery_v",  # from the firmware's telemetry (NaN without one): the torque → PWM map uses it
 )
 
 

@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, str] = {
     "track": "track",
     "calibrate": "calibrate",
     "bench": "bench",
+    "replay": "replay",
 }
 
 
@@ -52,21 +53,31 @@ class OneLineParser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="host", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    _add_output_options(parser, 0, False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
     for name, module in SUBCOMMANDS.items():
         mod = importlib.import_module(f"{__name__}.{module}")
         p = mod.add_parser(sub)
+        # also after the subcommand (``host run --sim -q``); SUPPRESS keeps the top level's value
+        _add_output_options(p, argparse.SUPPRESS, argparse.SUPPRESS)
         p.set_defaults(_run=mod.run)
     return parser
+
+
+def _add_output_options(parser: argparse.ArgumentParser, verbose_default: object, quiet_default: object) -> None:
+    parser.add_argument("-v", "--verbose", action="count", default=verbose_default,
+                        help="more log output (-vv: debug)")
+    parser.add_argument("-q", "--quiet", action="store_true", default=quiet_default,
+                        help="no progress and no log output below errors")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    level = logging.ERROR if args.quiet else logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2),
+        level=level,
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )

@@ -195,29 +195,36 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     model = LinearInputModel(host_actuator, profile.geometry,
                              nominal_inertia_nu(gains, profile.geometry.com_offset_m))
     estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
-    ends.estimator = estimator
-    ends.feed = feed
-    ends.localiser = localiser
-    ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
-    ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
-    ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
-    ends.measured_fn = lambda: feed.last_measurement.pose if feed.last_measurement else None
+    lost_in_camera = lambda: {"frames_dropped": getattr(camera, "frames_dropped", 0)  # noqa: E731
+                              + getattr(camera, "frames_withheld", 0)}
+    _use_vision(ends, feed, estimator, localiser, est_cfg, lost_in_camera)
     ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
                                 "noise_sigma_dn": cam_cfg.noise_sigma_dn, "jpeg_quality": cam_cfg.jpeg_quality,
                                 "drop_probability": cam_cfg.drop_probability,
                                 "distractors": len(cam_cfg.distractors)}
+    ends.closers.append(camera.close)
+
+
+def _use_vision(ends: LoopEnds, feed, estimator: VisionEstimator, localiser, est_cfg: EstimatorConfig,
+                more_stats: Callable[[], dict[str, Any]] = lambda: {}) -> None:
+    """Poses from a camera: the loop's estimator, its timing probes and the frame statistics.
+    ``more_stats()`` adds to (``frames_dropped``) or extends the summary."""
+    ends.estimator, ends.feed, ends.localiser = estimator, feed, localiser
+    ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
+    ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
+    ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
+    ends.measured_fn = lambda: feed.last_measurement.pose if feed.last_measurement else None
     ends.described["estimator"] = est_cfg
 
     def extras() -> dict[str, Any]:
         st = feed.stats
         proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
-        lost_in_camera = getattr(camera, "frames_dropped", 0) + getattr(camera, "frames_withheld", 0)
-        return {"frames": st.frames, "frames_dropped": st.dropped + lost_in_camera,
+        more = more_stats()
+        return {"frames": st.frames, "frames_dropped": st.dropped + more.pop("frames_dropped", 0),
                 "frames_not_found": st.not_found, "vision_ms_p50": float(np.percentile(proc, 50)),
-                "vision_ms_p99": float(np.percentile(proc, 99)), "estimator": dict(estimator.stats)}
+                "vision_ms_p99": float(np.percentile(proc, 99)), "estimator": dict(estimator.stats), **more}
 
     ends.summary_extras = extras
-    ends.closers.append(camera.close)
 
 
 # ------------------------------------------------------------------------------ the bench
@@ -327,7 +334,8 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
     robot = localiser.markers.robots[0].name if hasattr(localiser, "markers") else "robot"
     feed = VisionFeed(camera, localiser.measure, robot)
     model = LinearInputModel(host_actuator, profile.geometry, nominal_inertia_nu(gains, profile.geometry.com_offset_m))
-    estimator = VisionEstimator(model, profile.geometry.com_offset_m, estimator_config(scenario, 0.0), feed.poll)
+    est_cfg = estimator_config(scenario, 0.0)
+    estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
     if not confirm(f"firmware {info.firmware_version} on {port} ({info.board}), failsafe "
                    f"{info.failsafe_timeout_ms} ms. Arm the motors and start?"):
         for fn in reversed(closers):
@@ -351,23 +359,44 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
             return False
 
     ends = LoopEnds(clock, FramePacer(feed.wait_frame), estimator, link, rearm=rearm, closers=closers,
-                    feed=feed, localiser=localiser, described={"camera": camera_spec, "port": port, "firmware": info.firmware_version,
-                                          "calibration": {k: str(v) for k, v in files.items()}})
-    ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
-    ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
-    ends.arrival_wall_fn = lambda: feed.stats.last_arrival_wall_s
-    ends.measured_fn = lambda: feed.last_measurement.pose if feed.last_measurement else None
-
-    def extras() -> dict[str, Any]:
-        st = feed.stats
-        proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
-        return {"frames": st.frames, "frames_dropped": st.dropped, "frames_not_found": st.not_found,
-                "vision_ms_p50": float(np.percentile(proc, 50)), "vision_ms_p99": float(np.percentile(proc, 99)),
-                "estimator": dict(estimator.stats), "link": _plain_stats(link.stats())}
-
-    ends.summary_extras = extras
+                    described={"camera": camera_spec, "port": port, "firmware": info.firmware_version,
+                               "calibration": {k: str(v) for k, v in files.items()}})
+    _use_vision(ends, feed, estimator, localiser, est_cfg, lambda: {"link": _plain_stats(link.stats())})
     return ends
 
 
 def _plain_stats(stats: dict[str, Any]) -> dict[str, Any]:
     return {k: (dict(v) if isinstance(v, dict) else v) for k, v in stats.items()}
+
+
+# ------------------------------------------------------------------------------ replay
+def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_settings: dict[str, Any] | None) -> LoopEnds:  # noqa: ANN001
+    """The ends of an offline replay (``host replay --control``): the recorded frames handed
+    over when the run took them, the loop ticking at the logged times, a link that answers
+    as the run's firmware did. ``spec`` is the run's :class:`host.cli.run.RunSpec`."""
+    from host.clock import VirtualClock
+    from host.config import from_mapping
+    from host.replay import LoggedLink, LoggedPacer, RecordedCamera, logged_truth
+    from host.vision.localiser import load_localiser
+    from host.vision_feed import VisionFeed
+
+    t0 = recording.meta.get("loop_t0_s")
+    if t0 is None:
+        from host.cli import CliError
+
+        raise CliError("the recording was not closed, so the loop's start time is unknown: "
+                       "--control cannot line the frames up with the steps (the vision replay still works)")
+    clock = VirtualClock(start_s=float(t0))
+    localiser = load_localiser(*recording.calibration_files())
+    camera = RecordedCamera(recording, clock)
+    feed = VisionFeed(camera, localiser.measure, str(recording.meta.get("robot", "robot")))
+    est_cfg = (from_mapping(EstimatorConfig, estimator_settings, "config.yaml: estimator") if estimator_settings
+               else estimator_config(spec.scenario, 0.0))
+    d_m = spec.profile.geometry.com_offset_m
+    model = LinearInputModel(spec.host_actuator, spec.profile.geometry, nominal_inertia_nu(spec.gains, d_m))
+    estimator = VisionEstimator(model, d_m, est_cfg, feed.poll)
+    ends = LoopEnds(clock, LoggedPacer(clock, float(t0), steps["t_s"]), estimator, LoggedLink(clock, float(t0), steps),
+                    truth_fn=logged_truth(float(t0), steps), closers=[camera.close],
+                    described={"replay_of": str(recording.folder)})
+    _use_vision(ends, feed, estimator, localiser, est_cfg)
+    return ends

@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from host.cli import CliError
 
@@ -121,16 +123,59 @@ def run(args: argparse.Namespace) -> int:
     return _run(args)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from host.cli.compose import compose_bench, compose_sim  # sim is imported only inside compose_sim
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is made of, resolved from the options and the scenario; config.yaml holds it,
+    so a replay (``host replay --control``) rebuilds the same run from the folder alone."""
+
+    scenario: Any  # host.scenario.Scenario
+    profile: Any  # host.model.RobotProfile (the plant's truth in the sim)
+    gains: Any  # host.control.GainSet
+    controller: str
+    feedback: str
+    period_s: float
+    duration_s: float
+    trajectory: Any  # host.trajectory.TrajectoryConfig, scaled to the arena
+    host_actuator: Any  # host.model.Actuator: the host's drive model (a fitted motor file, or the profile's)
+    seed: int = 0
+    host_motor: str = "profile"
+
+    def config(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "controller": self.controller, "feedback": self.feedback,
+                "period_s": self.period_s, "duration_s": self.duration_s, "seed": self.seed,
+                "robot": self.profile, "gains": self.gains, "trajectory": self.trajectory,
+                "host_motor": self.host_motor, "host_actuator": self.host_actuator}
+
+    @staticmethod
+    def from_config(data: dict[str, Any], where: str) -> "RunSpec":
+        """From a run's config.yaml (as :meth:`config` wrote it)."""
+        from host.config import ConfigError, from_mapping
+        from host.control import GainSet
+        from host.model import Actuator, RobotProfile
+        from host.scenario import Scenario
+        from host.trajectory import TrajectoryConfig
+
+        try:
+            profile = from_mapping(RobotProfile, data["robot"], f"{where}: robot")
+            return RunSpec(from_mapping(Scenario, data["scenario"], f"{where}: scenario"), profile,
+                           from_mapping(GainSet, data["gains"], f"{where}: gains"), str(data["controller"]),
+                           str(data["feedback"]), float(data["period_s"]), float(data["duration_s"]),
+                           from_mapping(TrajectoryConfig, data["trajectory"], f"{where}: trajectory"),
+                           from_mapping(Actuator, data["host_actuator"], f"{where}: host_actuator")
+                           if "host_actuator" in data else profile.actuator,
+                           int(data.get("seed", 0)), str(data.get("host_motor", "profile")))
+        except (KeyError, TypeError) as exc:
+            raise ConfigError(f"'{where}' is not a run's config.yaml (missing or bad {exc})") from None
+
+
+def resolve_spec(args: argparse.Namespace) -> RunSpec:
     from host.control import load_gains, make_controller
     from host.model import load_motor_fit, load_profile
     from host.scenario import load_scenario
-    from host.trajectory import Trajectory, scaled_to_arena
+    from host.trajectory import scaled_to_arena
 
     scenario = load_scenario(args.scenario)
     controller_name = args.controller or scenario.controller
-    feedback = args.feedback or scenario.feedback
     period = args.period or scenario.control_period_s
     duration = args.duration or scenario.duration_s
     if duration <= 0 or period <= 0:
@@ -141,67 +186,83 @@ def _run(args: argparse.Namespace) -> int:
     if scenario.arena is not None:
         traj_cfg = scaled_to_arena(traj_cfg, scenario.arena.width_m, scenario.arena.height_m,
                                    scenario.arena.margin_m + 0.05)
-    trajectory = Trajectory(traj_cfg)
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
     # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
     host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
+    feedback = (args.feedback or scenario.feedback) if args.sim else "vision"
+    return RunSpec(scenario, profile, gains, controller_name, feedback, period, duration, traj_cfg,
+                   host_actuator, args.seed, args.motor or "profile")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from host.cli.compose import compose_bench, compose_sim  # sim is imported only inside compose_sim
+
+    spec = resolve_spec(args)
+    if args.record and spec.feedback != "vision":
+        raise CliError("--record saves camera frames: state feedback has none (add --feedback vision)")
     if args.sim:
         speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
         if speed < 0:
             raise CliError("--speed must be 0 (as fast as it goes) or positive")
-        ends = compose_sim(scenario, profile, gains, period, feedback, args.seed, args.fault, host_actuator,
-                           args.firmware, wall_speed=speed or None)
+        ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
+                           args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
-        feedback = "vision"
-        ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, host_actuator,
-                             _confirm_with(args))
+        ends = compose_bench(args.camera, args.port, args.calibration, spec.scenario, spec.profile, spec.gains,
+                             spec.host_actuator, _confirm_with(args))
 
+    folder = Path(args.log) if args.log else None
     try:
-        summary, folder = _drive(args, ends, scenario, profile, gains, controller_name, feedback, period,
-                                 duration, traj_cfg, trajectory, host_actuator)
+        summary, folder = drive(spec, ends, folder, lambda loop, folder: _attach_observers(args, ends, loop, folder, spec),
+                                progress_label=None if args.quiet else "host run")
     finally:
         ends.close()  # STOP to the firmware, cameras released, whatever happened above
     _print_summary(args, summary, folder)
     return 0
 
 
-def _drive(args, ends, scenario, profile, gains, controller_name, feedback, period, duration, traj_cfg,
-           trajectory, host_actuator):
-    """Run the loop on composed ends; returns (summary, run folder)."""
+def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label: str | None = None):  # noqa: ANN001
+    """Run the loop of ``spec`` on composed ``ends``; returns (summary, run folder).
+
+    ``attach(loop, folder)`` hooks observers on (recorder, live view) and returns their closers."""
     from host.actuation import Actuation
     from host.control import make_controller
     from host.loop import ControlLoop, LoopConfig
     from host.metrics import timing_warnings
     from host.runlog import RunLog, default_run_dir
+    from host.trajectory import Trajectory
 
-    folder = Path(args.log) if args.log else default_run_dir("runs", scenario.name, controller_name)
-    resolved = {"scenario": scenario, "controller": controller_name, "feedback": feedback,
-                "period_s": period, "duration_s": duration, "seed": args.seed, "robot": profile,
-                "gains": gains, "trajectory": traj_cfg,
-                "host_motor": args.motor or "profile", **ends.described}
-    run_log = RunLog(folder, resolved)
+    scenario, profile, gains, period = spec.scenario, spec.profile, spec.gains, spec.period_s
+    folder = folder or default_run_dir("runs", scenario.name, spec.controller)
+    trajectory = Trajectory(spec.trajectory)
+    run_log = RunLog(folder, {**spec.config(), **ends.described})
     if not trajectory.feasible:
         msg = ("the paper's reference theta_d = t violates the no-side-slip constraint "
                f"(A qdot_d = 2 - d = {2 - profile.geometry.com_offset_m:.2f} m/s != 0): heading cannot be tracked")
         log.warning(msg)
         run_log.event(0.0, "warning: " + msg)
-    loop = ControlLoop(LoopConfig(period, duration, scenario.settle_s, scenario.arena,
+    loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
                                   max_speed_m_s=scenario.max_speed_m_s or 1e9),
                        ends.clock, ends.pacer, ends.estimator,
-                       lambda: make_controller(controller_name, profile.geometry, gains, period),
-                       Actuation(host_actuator), ends.link, trajectory, profile.geometry, run_log,
+                       lambda: make_controller(spec.controller, profile.geometry, gains, period),
+                       Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
-    attached = _attach_observers(args, ends, loop, folder, trajectory, duration)
+    attached = attach(loop, folder) if attach else []
+    if progress_label:
+        from host.cli.progress import Progress
+
+        progress = Progress(progress_label, spec.duration_s, "s")
+        loop.step_observers.append(lambda row: progress.update(row[0]))
+        attached.append(progress.close)
     try:
         with _StopOnSignals(loop):
             summary = loop.run()
     finally:
         for close in reversed(attached):
             close()
-    summary = {"controller": controller_name, "scenario": scenario.name, "feedback": feedback,
+    summary = {"controller": spec.controller, "scenario": scenario.name, "feedback": spec.feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     if summary.get("frames") and summary.get("duration_s"):
         summary["camera_fps_measured"] = summary["frames"] / summary["duration_s"]
@@ -214,21 +275,26 @@ def _drive(args, ends, scenario, profile, gains, controller_name, feedback, peri
     return summary, folder
 
 
-def _attach_observers(args, ends, loop, folder: Path, trajectory, duration_s: float) -> list:
+def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec) -> list:  # noqa: ANN001
     """Recorder and live view: they watch the frames and the steps; returns their closers."""
     closers = []
     if args.record:
-        if ends.feed is None:
-            raise CliError("--record needs camera frames: add --feedback vision (the sim) or use the bench")
         from host.recording import Recorder
 
-        recorder = Recorder(folder / "recording", ends.localiser, block_when_full=args.sim)
+        recorder = Recorder(folder / "recording", ends.localiser, ends.clock, robot=ends.feed.robot,
+                            block_when_full=args.sim, source="sim" if args.sim else f"camera {args.camera}")
         ends.feed.frame_observers.append(recorder.on_frame)
-        closers.append(recorder.close)
+
+        def close_recorder() -> None:
+            recorder.set_loop_start(loop.t0_s)
+            recorder.close()
+
+        closers.append(close_recorder)
     if args.view:
         from host.cli.live_view import attach_view
+        from host.trajectory import Trajectory
 
-        closers.append(attach_view(args.view, ends, loop, trajectory, duration_s))
+        closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s))
     return closers
 
 
