@@ -23,6 +23,7 @@ import math
 import queue
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -39,6 +40,7 @@ FORMAT = "tde-robot-recording"
 VERSION = 1
 VIDEO_NAME = "video.mkv"
 CODEC = "FFV1"
+MAX_READ_FAILURES = 50  # read errors in a row before the video is taken to end there
 CALIBRATION_NAMES = ("camera.yaml", "floor.yaml", "markers.yaml")
 FRAME_COLUMNS = (
     "video_frame",  # 0, 1, 2 … : position in the video
@@ -48,6 +50,7 @@ FRAME_COLUMNS = (
     "x_m", "y_m", "theta_rad",  # the pose the run measured (NaN: marker not found)
     "u_px", "v_px", "confidence",
     "x_true_m", "y_true_m", "theta_true_rad",  # the sim's ground truth of this frame (else NaN)
+    "crc32",  # of the frame's pixels: a replay tells a damaged frame from an intact one
 )
 _NAN3 = (math.nan, math.nan, math.nan)
 
@@ -77,7 +80,7 @@ class Recorder:
         self._write_meta()
         self._csv = open(self.folder / "frames.csv", "w", encoding="utf-8")
         self._csv.write(",".join(FRAME_COLUMNS) + "\n")
-        self._row_format = ",".join(["%d", "%d"] + ["%.9g"] * (len(FRAME_COLUMNS) - 2)) + "\n"
+        self._row_format = ",".join(["%d", "%d"] + ["%.9g"] * (len(FRAME_COLUMNS) - 3) + ["%d"]) + "\n"
         self._video: cv2.VideoWriter | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=queue_frames)
         self._error: str | None = None
@@ -147,12 +150,16 @@ class Recorder:
         if image.shape[:2] != (self._meta["height_px"], self._meta["width_px"]):
             raise ValueError(f"frame size changed to {image.shape[1]}x{image.shape[0]} during the run")
         self._video.write(image)
-        self._csv.write(self._row_format % (self.frames_written, *values))
+        self._csv.write(self._row_format % (self.frames_written, *values, _crc32(image)))
         self.frames_written += 1
 
     def _write_meta(self) -> None:
         text = "# a recording of a run's camera frames (host/recording.py; replay: host replay)\n"
         (self.folder / "recording.yaml").write_text(text + yaml.safe_dump(self._meta, sort_keys=False))
+
+
+def _crc32(image: np.ndarray) -> int:
+    return zlib.crc32(np.ascontiguousarray(image).data)
 
 
 def _true_pose(frame: Frame, robot: str) -> tuple[float, float, float]:
@@ -188,32 +195,48 @@ class Recording:
         return paths  # type: ignore[return-value]
 
     def frames(self, on_problem: Callable[[str], None] | None = None) -> Iterator[tuple[int, Frame]]:
-        """(row, frame) for every frame that is intact, in order. A frame that cannot be decoded
-        ends the video there (a truncated file) or is skipped (a damaged one); each problem is
-        added to :attr:`problems`."""
+        """(row, frame) for every intact frame, in order; each problem goes to :attr:`problems`.
+
+        The decoder conceals damage and may lose its place in a damaged file, so a frame is
+        known by its checksum: a frame whose pixels differ from what was recorded is skipped,
+        and after a read error the next intact frame is found again by its checksum."""
         cap = cv2.VideoCapture(str(self.folder / self.meta["video"]))
         if not cap.isOpened():
             raise RecordingError(f"'{self.folder / self.meta['video']}' cannot be opened as a video: "
                                  "the file is damaged or not a recording")
         cols = self.columns
         size = (int(self.meta.get("height_px", 0)), int(self.meta.get("width_px", 0)))
-        damaged = 0
+        row_of = {int(c): r for r, c in enumerate(cols["crc32"])}
+        expected, yielded, failures = 0, 0, 0
+        finished = False  # (not when the consumer stopped early)
         try:
-            for row in range(self.frames_listed):
+            while expected < self.frames_listed:
                 ok, image = cap.read()
                 if not ok:
-                    self._problem(f"the video ends after {row} of {self.frames_listed} frames "
-                                  "(truncated): replayed the frames before the cut", on_problem)
-                    return
-                if image is None or image.shape[:2] != size:
-                    damaged += 1
+                    failures += 1
+                    if failures > MAX_READ_FAILURES:
+                        break  # the end of what the file holds
                     continue
+                failures = 0
+                crc = _crc32(image) if image is not None and image.shape[:2] == size else None
+                # the expected row first: two identical frames (a still, noiseless scene) share a checksum
+                row = expected if crc == int(cols["crc32"][expected]) else row_of.get(crc)
+                if row is None or row < expected:
+                    expected += 1  # a damaged frame, in the place of the next one expected
+                    continue
+                yielded += 1
+                expected = row + 1
                 yield row, Frame(image, float(cols["capture_time_s"][row]), int(cols["index"][row]),
                                  float(cols["taken_time_s"][row]))
+            finished = True
         finally:
             cap.release()
-            if damaged:
-                self._problem(f"{damaged} frames could not be decoded and were skipped", on_problem)
+        if finished and expected < self.frames_listed:
+            self._problem(f"the video ends after {expected} of {self.frames_listed} frames "
+                          "(truncated): replayed the frames before the cut", on_problem)
+        if finished and yielded < expected:
+            self._problem(f"{expected - yielded} damaged frames (unreadable, or pixels that differ from "
+                          "what was recorded) were skipped", on_problem)
 
     def _problem(self, message: str, on_problem: Callable[[str], None] | None) -> None:
         self.problems.append(message)
