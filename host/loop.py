@@ -263,7 +263,8 @@ class ControlLoop:
         # host latency: from the frame's arrival (or the tick) to the command written
         arrival = self.arrival_wall_fn() if self.arrival_wall_fn else None
         start = arrival if arrival is not None and arrival >= wall_start - 1.0 else wall_start
-        self.host_ms.append((time.perf_counter() - start) * 1e3)
+        host_ms = (time.perf_counter() - start) * 1e3
+        self.host_ms.append(host_ms)
         self.tick_times.append(t)
         capture = self.capture_time_fn() if self.capture_time_fn else None
         latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan
@@ -279,7 +280,7 @@ class ControlLoop:
                float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),
                duty.right, duty.left, float(saturated), float(est.valid),
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
-               telemetry.battery_v if telemetry is not None else math.nan]
+               telemetry.battery_v if telemetry is not None else math.nan, host_ms]
         self._rows.extend(row)
         self.run_log.step(row)
         for observe in self.step_observers:

@@ -74,9 +74,7 @@ class Recorder:
         self._meta: dict[str, Any] = {"format": FORMAT, "version": VERSION, "video": VIDEO_NAME,
                                       "codec": CODEC, "robot": robot, "source": source,
                                       "loop_t0_s": None, "frames": 0, "complete": False}
-        if localiser is not None and getattr(localiser, "model", None) is not None:
-            localiser.model.save(self.folder / "camera.yaml", self.folder / "floor.yaml")
-            localiser.markers.save(self.folder / "markers.yaml")
+        save_calibration(localiser, self.folder)
         self._write_meta()
         self._csv = open(self.folder / "frames.csv", "w", encoding="utf-8")
         self._csv.write(",".join(FRAME_COLUMNS) + "\n")
@@ -156,6 +154,30 @@ class Recorder:
     def _write_meta(self) -> None:
         text = "# a recording of a run's camera frames (host/recording.py; replay: host replay)\n"
         (self.folder / "recording.yaml").write_text(text + yaml.safe_dump(self._meta, sort_keys=False))
+
+
+def save_calibration(localiser: Any, folder: Path) -> bool:
+    """The localiser's calibration as camera.yaml, floor.yaml, markers.yaml in ``folder``."""
+    if localiser is None or getattr(localiser, "model", None) is None:
+        return False
+    folder.mkdir(parents=True, exist_ok=True)
+    localiser.model.save(folder / "camera.yaml", folder / "floor.yaml")
+    localiser.markers.save(folder / "markers.yaml")
+    return True
+
+
+class Snapshot:
+    """The first frame in which the marker was found, saved once (``frame.jpg``) with the
+    calibration beside it: ``host report`` draws the run's path over it."""
+
+    def __init__(self, folder: Path, localiser: Any) -> None:
+        self.folder = Path(folder)
+        self._pending = save_calibration(localiser, self.folder / "calibration")
+
+    def on_frame(self, frame: Frame, measurement: PoseMeasurement) -> None:
+        if self._pending and measurement.pose is not None:
+            self._pending = False  # once: a few ms, never again in the run
+            cv2.imwrite(str(self.folder / "frame.jpg"), frame.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
 
 
 def _crc32(image: np.ndarray) -> int:

@@ -126,16 +126,18 @@ class RecordedCamera:
 
 
 class LoggedPacer:
-    """Ticks at the logged step times (clock time = loop start + ``t_s``)."""
+    """Ticks at the logged step times (clock time = loop start + ``t_s``), then once at
+    ``end_s``, where the loop ends as the run did."""
 
-    def __init__(self, clock: Clock, t0_s: float, step_times_s: np.ndarray) -> None:
-        self.clock, self.t0_s, self.times = clock, t0_s, step_times_s
+    def __init__(self, clock: Clock, t0_s: float, step_times_s: np.ndarray, end_s: float) -> None:
+        self.clock, self.t0_s = clock, t0_s
+        self.times = [float(t) for t in step_times_s] + [float(end_s)]
         self._k = 0
 
     def wait(self) -> bool:
         if self._k >= len(self.times):
             return False
-        self.clock.sleep_until(self.t0_s + float(self.times[self._k]))
+        self.clock.sleep_until(self.t0_s + self.times[self._k])
         self._k += 1
         return True
 

@@ -28,6 +28,7 @@ STEP_COLUMNS = (
     "latency_ms",  # capture → command (vision only)
     "moving",  # 1 when the controller drove the motors, 0 while motion is held
     "battery_v",  # from the firmware's telemetry (NaN without one): the torque → PWM map uses it
+    "host_ms",  # wall time from the frame's arrival (or the tick) to the command written
 )
 
 

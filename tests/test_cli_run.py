@@ -3,7 +3,10 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from host.runlog import read_steps
 
 
 
@@ -77,8 +80,11 @@ def test_sim_is_deterministic(host_cli, tmp_path):
     for i in range(2):
         r = host_cli("run", "--sim", "--scenario", "bench", "--duration", "3", "--log", str(tmp_path / f"r{i}"))
         assert r.returncode == 0
-        outs.append((tmp_path / f"r{i}" / "steps.csv").read_text())
-    assert outs[0] == outs[1]
+        steps = read_steps(tmp_path / f"r{i}")
+        outs.append({k: v for k, v in steps.items() if k != "host_ms"})  # the one wall-clock column
+    assert outs[0].keys() == outs[1].keys()
+    for key in outs[0]:
+        np.testing.assert_array_equal(outs[0][key], outs[1][key], err_msg=key)
 
 
 @pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])

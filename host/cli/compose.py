@@ -395,7 +395,7 @@ def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_sett
     d_m = spec.profile.geometry.com_offset_m
     model = LinearInputModel(spec.host_actuator, spec.profile.geometry, nominal_inertia_nu(spec.gains, d_m))
     estimator = VisionEstimator(model, d_m, est_cfg, feed.poll)
-    ends = LoopEnds(clock, LoggedPacer(clock, float(t0), steps["t_s"]), estimator, LoggedLink(clock, float(t0), steps),
+    ends = LoopEnds(clock, LoggedPacer(clock, float(t0), steps["t_s"], spec.duration_s), estimator, LoggedLink(clock, float(t0), steps),
                     truth_fn=logged_truth(float(t0), steps), closers=[camera.close],
                     described={"replay_of": str(recording.folder)})
     _use_vision(ends, feed, estimator, localiser, est_cfg)

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _replay_control(args: argparse.Namespace, recording, run_dir: Path | None, out: Path) -> dict:  # noqa: ANN001
     from host.cli.compose import compose_replay
-    from host.cli.run import RunSpec, drive
+    from host.cli.run import RunSpec, attach_snapshot, drive
     from host.config import load_yaml
     from host.replay import compare_steps
     from host.runlog import read_steps
@@ -76,7 +76,8 @@ def _replay_control(args: argparse.Namespace, recording, run_dir: Path | None, o
         raise CliError(f"'{run_dir}/steps.csv' has no steps to replay")
     ends = compose_replay(spec, recording, logged, config.get("estimator"))
     try:
-        summary, _ = drive(spec, ends, out, progress_label=None if args.quiet else "host replay --control")
+        summary, _ = drive(spec, ends, out, lambda loop, folder: attach_snapshot(ends, loop, folder),
+                           progress_label=None if args.quiet else "host replay --control")
     finally:
         ends.close()
     logged_summary = load_yaml(run_dir / "summary.json") if (run_dir / "summary.json").is_file() else {}

@@ -275,9 +275,18 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
     return summary, folder
 
 
+def attach_snapshot(ends, loop, folder: Path) -> list:  # noqa: ANN001
+    """A camera run keeps one frame and its calibration, for the report's path overlay."""
+    if ends.feed is not None:
+        from host.recording import Snapshot
+
+        ends.feed.frame_observers.append(Snapshot(folder, ends.localiser).on_frame)
+    return []
+
+
 def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec) -> list:  # noqa: ANN001
     """Recorder and live view: they watch the frames and the steps; returns their closers."""
-    closers = []
+    closers = attach_snapshot(ends, loop, folder)
     if args.record:
         from host.recording import Recorder
 
