@@ -77,7 +77,7 @@ def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, rec
         run = tmp_path / "run"
         r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--camera", str(recording), "--port", fw.port_url,
                             "--calibration", str(calibration_dir), "--yes", "--duration", "4", "--json",
-                            "--log", str(run)], capture_output=True, text=True, timeout=120, cwd=REPO)
+                            "--record", "--log", str(run)], capture_output=True, text=True, timeout=120, cwd=REPO)
         assert r.returncode == 0, r.stderr
         s = json.loads(r.stdout.strip().splitlines()[-1])
         assert s["frames"] >= 90 and s["frames_not_found"] <= 2
@@ -98,6 +98,24 @@ def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, rec
         _assert_firmware_stopped(fw)
     finally:
         fw.close()
+    _replay_elsewhere(run, tmp_path, calibration_dir)
+
+
+def _replay_elsewhere(run: Path, tmp_path: Path, calibration_dir: Path) -> None:
+    """The bench recording replays on another machine: the run folder alone, no calibration
+    folder, no firmware; the vision finds the logged poses, the offline loop the logged duties."""
+    moved = tmp_path / "elsewhere" / "run"
+    shutil.copytree(run, moved)
+    shutil.rmtree(calibration_dir)
+    r = subprocess.run([sys.executable, "-m", "host.cli", "replay", str(moved), "--control", "--json", "-q"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["frames_replayed"] == s["frames_listed"] >= 90 and s["found_disagreements"] == 0
+    assert s["pose_max_vs_log_m"] < 1e-6
+    assert "pose_rms_vs_truth_m" not in s  # a bench recording has no truth
+    assert s["steps_compared"] == s["steps_logged"] and s["moving_disagreements"] == 0
+    assert s["duty_max_vs_log"] < 1e-6, s
 
 
 def test_bench_without_calibration_files_is_one_line(tmp_path, recording):
