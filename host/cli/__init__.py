@@ -24,6 +24,8 @@ SUBCOMMANDS: dict[str, str] = {
     "track": "track",
     "calibrate": "calibrate",
     "bench": "bench",
+    "ports": "ports",
+    "doctor": "doctor",
 }
 
 
