@@ -134,7 +134,7 @@ def check_calibration(folder: Path, explicit: bool = True) -> CalibrationResult:
                 ", ".join(f"{k} {v}" for k, v in set_keys.items()) if set_keys else "the defaults")))
             k = result.intrinsics
             if k is not None and cfg.width_px and cfg.height_px and (cfg.width_px, cfg.height_px) != (k.width_px, k.height_px):
-                add(Finding("image size", FAIL,
+                add(Finding("capture size", FAIL,
                             f"capture.yaml asks for {cfg.width_px}x{cfg.height_px} but camera.yaml is for "
                             f"{k.width_px}x{k.height_px}",
                             f"set width_px/height_px to {k.width_px}/{k.height_px}, or recalibrate at the new size"))
@@ -274,7 +274,7 @@ def _camera_finding(name: str, r: CameraReading, cfg: Any, mean_level: float) ->
 
 def _exposure_finding(spec: str) -> Finding:
     if "://" in spec:
-        return Finding("exposure", OK, "a network stream: exposure n/a here (lock it on the camera itself)")
+        return Finding("exposure", OK, "a stream (URL): exposure n/a here (lock it on the camera itself)")
     if not spec.isdigit():
         return Finding("exposure", OK, "not a live device: exposure n/a")
     import cv2
