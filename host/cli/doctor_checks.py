@@ -206,7 +206,6 @@ def check_camera(spec: str, capture: Any = None, seconds: float = 1.5) -> tuple[
                             "or pass a video file or an image folder")
             return [Finding(name, FAIL, _one_line(exc), fix)], None
         findings: list[Finding] = []
-        images = []
         try:
             first_timeout = 3.0 if live else 1.0
             try:
