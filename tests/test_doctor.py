@@ -441,3 +441,20 @@ def test_exposure_not_lockable_is_a_warning_with_the_fix():
     cap.props[cv2.CAP_PROP_EXPOSURE] = 0.0  # the device does not report its exposure
     f = exposure_control(cap, "camera 0")
     assert f.status == "warn" and "does not stick" in f.message
+
+
+def test_an_unforeseen_error_in_a_check_is_one_fail_line_and_the_rest_still_runs(monkeypatch, capsys,
+                                                                                calibration_dir):
+    import host.cli.doctor_checks as checks
+    from host.cli import main
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("driver exploded\nsecond line")
+
+    monkeypatch.setattr(checks, "check_camera", broken)
+    assert main(["doctor", "--camera", "0", "--calibration", str(calibration_dir)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    crashed = [line for line in out if line.startswith("FAIL  camera 0: ")]
+    assert crashed == ["FAIL  camera 0: the check itself failed: RuntimeError: driver exploded — fix: report this "
+                       "with the output of 'host -vv doctor …'"]
+    assert any(line.startswith("ok    camera.yaml: ") for line in out)

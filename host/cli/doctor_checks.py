@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import glob
+import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Optional
+from typing import Any, Callable, Iterator, Optional
+
+log = logging.getLogger(__name__)
 
 OK, WARN, FAIL = "ok", "warn", "FAIL"
 REQUIRED_FILES = ("camera.yaml", "floor.yaml", "markers.yaml")
@@ -352,9 +355,9 @@ def check_port(port_url: str) -> list[Finding]:
         banner = link.info  # the INFO the handshake read: the state before its STOP
         telemetry = link.request_telemetry()
     except (LinkError, OSError) as exc:
-        link.close()
         return [Finding(name, FAIL, _one_line(exc))]
-    link.close()  # STOP, then the port is released
+    finally:
+        link.close()  # STOP, then the port is released
 
     assert banner is not None
     findings = [Finding(name, OK, f"tde-robot firmware {info.firmware_version} on {info.board} "
@@ -411,15 +414,36 @@ def run_checks(camera: Optional[str], port: Optional[str], calibration: Optional
     files in the current folder if there are any."""
     nothing = camera is None and port is None and calibration is None
     if nothing:
-        yield from check_ports_listed()
-    cal = None
+        yield from _guarded("ports", check_ports_listed)
+    cal = CalibrationResult()
     if calibration is not None or nothing:
-        cal = check_calibration(Path(calibration or "."), explicit=not nothing)
+        folder = Path(calibration or ".")
+        try:
+            cal = check_calibration(folder, explicit=not nothing)
+        except Exception as exc:  # noqa: BLE001 - the doctor reports, it does not crash
+            cal.findings.append(_unforeseen(f"calibration {folder}", exc))
         yield from cal.findings
     if camera is not None:
-        findings, reading = check_camera(camera, cal.capture if cal else None, seconds)
+        try:
+            findings, reading = check_camera(camera, cal.capture, seconds)
+        except Exception as exc:  # noqa: BLE001
+            findings, reading = [_unforeseen(f"camera {camera}", exc)], None
         yield from findings
-        if reading is not None and cal is not None and cal.intrinsics is not None:
+        if reading is not None and cal.intrinsics is not None:
             yield check_image_size(cal.intrinsics, reading)
     if port is not None:
-        yield from check_port(port)
+        yield from _guarded(f"port {port}", lambda: check_port(port))
+
+
+def _guarded(check: str, run: Callable[[], list[Finding]]) -> list[Finding]:
+    try:
+        return run()
+    except Exception as exc:  # noqa: BLE001 - the doctor reports, it does not crash
+        return [_unforeseen(check, exc)]
+
+
+def _unforeseen(check: str, exc: Exception) -> Finding:
+    """An error a check did not foresee: one FAIL line, not a traceback (``host -vv doctor`` logs it)."""
+    log.debug("%s: check failed", check, exc_info=True)
+    return Finding(check, FAIL, f"the check itself failed: {type(exc).__name__}: {_one_line(exc)}",
+                   "report this with the output of 'host -vv doctor …'")
