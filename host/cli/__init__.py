@@ -25,6 +25,8 @@ SUBCOMMANDS: dict[str, str] = {
     "calibrate": "calibrate",
     "bench": "bench",
     "replay": "replay",
+    "ports": "ports",
+    "doctor": "doctor",
 }
 
 
