@@ -46,7 +46,7 @@ FRAME_COLUMNS = (
     "video_frame",  # 0, 1, 2 … : position in the video
     "index",  # the camera's own frame counter (gaps = frames the camera dropped)
     "capture_time_s",  # loop clock, middle of the exposure
-    "taken_time_s",  # loop clock when the loop took the frame (an offline replay hands it over then)
+    "handed_time_s",  # loop clock when the frame went to the estimator (in the step starting at or before it)
     "x_m", "y_m", "theta_rad",  # the pose the run measured (NaN: marker not found)
     "u_px", "v_px", "confidence",
     "x_true_m", "y_true_m", "theta_true_rad",  # the sim's ground truth of this frame (else NaN)
@@ -249,7 +249,7 @@ class Recording:
                 yielded += 1
                 expected = row + 1
                 yield row, Frame(image, float(cols["capture_time_s"][row]), int(cols["index"][row]),
-                                 float(cols["taken_time_s"][row]))
+                                 float(cols["handed_time_s"][row]))
             finished = True
         finally:
             cap.release()

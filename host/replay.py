@@ -7,7 +7,7 @@ frame (``pose_rms_vs_truth_m``). With a lossless recording and the same calibrat
 replay must find the very poses the run found: a difference is a change in the vision.
 
 The control replay runs the real :class:`host.loop.ControlLoop` on a virtual clock: the
-steps come at the logged times, each frame is handed over at the instant the run took it,
+steps come at the logged times, each frame is handed over in the step that used it in the run,
 and the link answers with the logged firmware state and battery voltage. Its run log can
 be compared with the original one (``host report RUN_DIR RUN_DIR/replay``).
 """
@@ -24,6 +24,9 @@ import numpy as np
 from host.interfaces import Clock, EndOfStream, FirmwareState, Frame, LinkInfo, Pose2D, Telemetry, WheelDuty
 from host.recording import Recording
 
+# the logs' times carry 9 digits (1 µs at 1000 s): a hand-over this close to the next step is
+# taken as belonging to it (in the sim hand-overs fall exactly on the steps; steps are ≥ 1 ms apart)
+TIME_TOLERANCE_S = 1e-4
 POSE_COLUMNS = ("video_frame", "capture_time_s", "x_m", "y_m", "theta_rad", "u_px", "v_px", "confidence")
 
 
@@ -100,10 +103,12 @@ def read_poses(path: Path) -> dict[str, np.ndarray]:
 
 # ------------------------------------------------------------------------- the control
 class RecordedCamera:
-    """The recording as a camera: each frame becomes readable at the instant the run took it."""
+    """The recording as a camera: a frame becomes readable in the step that used it in the
+    run, i.e. the last step starting at or before its hand-over time (``next_step_s()`` is the
+    start of the step after the current one)."""
 
-    def __init__(self, recording: Recording, clock: Clock) -> None:
-        self.clock = clock
+    def __init__(self, recording: Recording, next_step_s: Callable[[], float]) -> None:
+        self.next_step_s = next_step_s
         self._frames = recording.frames()
         self._next: Frame | None = None
         self._ended = False
@@ -116,7 +121,8 @@ class RecordedCamera:
                 self._ended = True
         if self._next is None:
             raise EndOfStream
-        if self._next.arrival_time_s is not None and self._next.arrival_time_s > self.clock.now_s() + 1e-9:
+        handed = self._next.arrival_time_s
+        if handed is not None and handed >= self.next_step_s() - TIME_TOLERANCE_S:
             return None
         frame, self._next = self._next, None
         return frame
@@ -140,6 +146,10 @@ class LoggedPacer:
         self.clock.sleep_until(self.t0_s + self.times[self._k])
         self._k += 1
         return True
+
+    def next_step_s(self) -> float:
+        """Clock time of the step after the current one."""
+        return self.t0_s + self.times[self._k] if self._k < len(self.times) else math.inf
 
 
 class LoggedLink:

@@ -14,7 +14,8 @@ from typing import Callable
 from host.interfaces import Camera, EndOfStream, Frame, PoseMeasurement
 
 MeasureFn = Callable[[Frame], list[PoseMeasurement]]
-# sees every frame with the robot's measurement (recorder, live view); must return quickly
+# sees every frame with the robot's measurement when it is handed to the estimator (recorder,
+# live view): on the loop thread, so it must return quickly
 FrameObserver = Callable[[Frame, PoseMeasurement], None]
 
 
@@ -35,7 +36,7 @@ class VisionFeed:
         self.robot = robot
         self.stats = FeedStats()
         self._last_index: int | None = None
-        self._pending: list[PoseMeasurement] = []
+        self._pending: list[tuple[Frame, list[PoseMeasurement]]] = []
         self.last_measurement: PoseMeasurement | None = None  # the newest, for the run log
         self.ended = False
         self.frame_observers: list[FrameObserver] = []
@@ -55,9 +56,7 @@ class VisionFeed:
             st.not_found += 1
             found = found or [PoseMeasurement(frame.capture_time_s, None, 0.0, self.robot)]
         self.last_measurement = found[0]
-        self._pending.extend(found)
-        for observe in self.frame_observers:
-            observe(frame, found[0])
+        self._pending.append((frame, found))
 
     def poll(self) -> list[PoseMeasurement]:
         """Measurements of the frames that arrived since the last call (non-blocking)."""
@@ -66,7 +65,13 @@ class VisionFeed:
                 self._take(frame)
         except EndOfStream:
             self.ended = True
-        out, self._pending = self._pending, []
+        pending, self._pending = self._pending, []
+        out: list[PoseMeasurement] = []
+        for frame, found in pending:
+            # observed at the hand-over, not on arrival: a replay then knows which step used it
+            for observe in self.frame_observers:
+                observe(frame, found[0])
+            out.extend(found)
         return out
 
     def wait_frame(self, timeout_s: float) -> bool:

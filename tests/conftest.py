@@ -1,3 +1,4 @@
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,3 +17,15 @@ def host_cli():
                               text=True, cwd=REPO, timeout=timeout)
 
     return run
+
+
+@pytest.fixture
+def calibration_dir(tmp_path) -> Path:
+    """A bench calibration folder (camera.yaml, floor.yaml, markers.yaml) from the shipped data."""
+    data = REPO / "host" / "data"
+    d = tmp_path / "bench"
+    d.mkdir()
+    shutil.copy(data / "camera" / "bench_640x480.yaml", d / "camera.yaml")
+    shutil.copy(data / "camera" / "bench_floor.yaml", d / "floor.yaml")
+    shutil.copy(data / "markers" / "bench_robot.yaml", d / "markers.yaml")
+    return d

@@ -8,7 +8,6 @@ tests/firmware/test_doctor_avr.py.
 from __future__ import annotations
 
 import json
-import shutil
 import socket
 import subprocess
 import sys
@@ -45,17 +44,6 @@ def findings(r: subprocess.CompletedProcess) -> dict[str, dict]:
     rows = json.loads(r.stdout.strip().splitlines()[-1])
     assert all(set(row) == {"check", "status", "message", "fix"} for row in rows)
     return {row["check"]: row for row in rows}
-
-
-@pytest.fixture
-def calibration_dir(tmp_path) -> Path:
-    """A bench folder from the shipped data, as tests/firmware/test_bench_replay.py makes it."""
-    d = tmp_path / "bench"
-    d.mkdir()
-    shutil.copy(DATA / "camera" / "bench_640x480.yaml", d / "camera.yaml")
-    shutil.copy(DATA / "camera" / "bench_floor.yaml", d / "floor.yaml")
-    shutil.copy(DATA / "markers" / "bench_robot.yaml", d / "markers.yaml")
-    return d
 
 
 def image_folder(path: Path, width: int, height: int, n: int = 3) -> Path:

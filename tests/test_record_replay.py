@@ -43,9 +43,9 @@ def test_recording_holds_every_frame_the_run_took(recorded_run: Path) -> None:
     rec = open_recording(recorded_run)
     assert rec.meta["complete"] and rec.problems == []
     assert rec.frames_listed == summary["frames"] == rec.meta["frames"]
-    # frames are taken after they are captured, in order, at the camera's 30 Hz
+    # frames are handed over after they are captured, in order, at the camera's 30 Hz
     c = rec.columns
-    assert np.all(c["taken_time_s"] >= c["capture_time_s"]) and np.all(np.diff(c["capture_time_s"]) > 0)
+    assert np.all(c["handed_time_s"] >= c["capture_time_s"]) and np.all(np.diff(c["capture_time_s"]) > 0)
     assert np.median(np.diff(c["capture_time_s"])) == pytest.approx(1 / 30, rel=1e-3)
     assert rec.has_truth
 

@@ -388,14 +388,15 @@ def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_sett
                        "--control cannot line the frames up with the steps (the vision replay still works)")
     clock = VirtualClock(start_s=float(t0))
     localiser = load_localiser(*recording.calibration_files())
-    camera = RecordedCamera(recording, clock)
+    pacer = LoggedPacer(clock, float(t0), steps["t_s"], spec.duration_s)
+    camera = RecordedCamera(recording, pacer.next_step_s)
     feed = VisionFeed(camera, localiser.measure, str(recording.meta.get("robot", "robot")))
     est_cfg = (from_mapping(EstimatorConfig, estimator_settings, "config.yaml: estimator") if estimator_settings
                else estimator_config(spec.scenario, 0.0))
     d_m = spec.profile.geometry.com_offset_m
     model = LinearInputModel(spec.host_actuator, spec.profile.geometry, nominal_inertia_nu(spec.gains, d_m))
     estimator = VisionEstimator(model, d_m, est_cfg, feed.poll)
-    ends = LoopEnds(clock, LoggedPacer(clock, float(t0), steps["t_s"], spec.duration_s), estimator, LoggedLink(clock, float(t0), steps),
+    ends = LoopEnds(clock, pacer, estimator, LoggedLink(clock, float(t0), steps),
                     truth_fn=logged_truth(float(t0), steps), closers=[camera.close],
                     described={"replay_of": str(recording.folder)})
     _use_vision(ends, feed, estimator, localiser, est_cfg)

@@ -58,16 +58,6 @@ def recording(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture
-def calibration_dir(tmp_path) -> Path:
-    d = tmp_path / "bench"
-    d.mkdir()
-    shutil.copy(DATA / "camera" / "bench_640x480.yaml", d / "camera.yaml")
-    shutil.copy(DATA / "camera" / "bench_floor.yaml", d / "floor.yaml")
-    shutil.copy(DATA / "markers" / "bench_robot.yaml", d / "markers.yaml")
-    return d
-
-
 @pytest.mark.avr
 def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, recording, calibration_dir, tmp_path):
     from sim.avr import AvrFirmware
