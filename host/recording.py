@@ -289,6 +289,9 @@ def open_recording(path: str | Path) -> Recording:
     if not (folder / str(meta.get("video", ""))).is_file():
         raise RecordingError(f"recording '{folder}' has no video file '{meta.get('video')}'")
     columns, problems = _read_frame_table(folder / "frames.csv")
+    if int(meta.get("frames_left_out") or 0):
+        problems.append(f"{meta['frames_left_out']} frames were left out while recording (the writer fell "
+                        "behind): the replay has gaps, and --control differs from the run around them")
     if not meta.get("complete"):
         problems.insert(0, "the recording was not closed (the run was killed or crashed): "
                            "it replays up to where it stops")
