@@ -117,7 +117,7 @@ def row_status(row: Sequence[float] | None) -> dict:
         return {}
     c = COL
     return {
-        "t_s": _num(row[T], 3),
+        "t_s": _num(row[T], 4),  # as the trace's
         "error_mm": _num(math.hypot(row[E_X], row[E_Y]) * 1e3, 2),
         "e_x_mm": _num(row[E_X] * 1e3, 2),
         "e_y_mm": _num(row[E_Y] * 1e3, 2),
