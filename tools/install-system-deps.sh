@@ -5,9 +5,10 @@
 #   simavr libsimavr-dev    runs the real firmware in CI
 #   clang libclang-rt-14-dev  libFuzzer + ASan/UBSan for the frame-decoder fuzzer
 #   libelf-dev              needed by simavr's headers to load .elf files
+#   chromium fonts-dejavu-core  the live view's browser test (headless, offline)
 set -euo pipefail
 pkgs=(gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev libelf-dev
-      clang libclang-rt-14-dev make gcc pkg-config)
+      clang libclang-rt-14-dev make gcc pkg-config chromium fonts-dejavu-core)
 if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then pkgs+=(python3-venv); fi
 missing=()
 for p in "${pkgs[@]}"; do

@@ -167,6 +167,8 @@ class ViewServer:
             self._httpd.server_close()
         for t in self._threads:
             t.join(timeout=2.0)
+        with self._cond:  # the stream threads leave once their (now failing) write returns
+            self._cond.wait_for(lambda: self._stream_clients == 0, timeout=2.0)
 
     # ---------------------------------------------------------------- content
     def render_jpeg(self) -> bytes:
@@ -256,6 +258,7 @@ class ViewServer:
     def _stream_ended(self) -> None:
         with self._cond:
             self._stream_clients -= 1
+            self._cond.notify_all()
 
     def _frame_sent(self) -> None:
         with self._cond:

@@ -25,8 +25,15 @@ class ViewRun:
         """SIGTERM, as a user's Ctrl-C: the run ends between steps; returns (status, stdout)."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
-        out, _ = self.proc.communicate(timeout=timeout_s)
-        return self.proc.returncode, out
+        # wait, then read: communicate() would also read stderr, racing the drain thread
+        # (stdout is one summary line: the pipe never fills)
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        assert self.proc.stdout is not None
+        return self.proc.returncode, self.proc.stdout.read()
 
 
 def start_view_run(*argv: str, log_dir: Path, timeout_s: float = 120.0) -> ViewRun:
