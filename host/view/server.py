@@ -117,8 +117,7 @@ class ViewServer:
         """Bind and serve in daemon threads; returns the URL. OSError if the address is taken."""
         host = self.config.host
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
-        server_class = type("_ViewHTTPServer", (ThreadingHTTPServer,),
-                            {"address_family": family, "daemon_threads": True, "allow_reuse_address": True})
+        server_class = type("_ViewHTTPServer", (_QuietServer,), {"address_family": family})
         handler = type("_BoundHandler", (_Handler,), {"view": self})
         self._httpd = server_class((host, self.config.port), handler)
         for name, target in (("view-http", self._serve), ("view-encoder", self._encode_loop)):
@@ -271,6 +270,15 @@ class ViewServer:
     @property
     def stopping(self) -> bool:
         return self._stop.is_set()
+
+
+class _QuietServer(ThreadingHTTPServer):
+    daemon_threads = True  # a client thread never keeps the process alive
+    allow_reuse_address = True
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        # socketserver prints tracebacks on stderr; a view bug goes to the log instead, once per request
+        log.exception("live view: request from %s failed", client_address[0])
 
 
 class _Handler(BaseHTTPRequestHandler):
