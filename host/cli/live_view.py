@@ -1,6 +1,6 @@
 """``--view [HOST:]PORT``: the live view of a run (docs/view.md).
 
-``attach_view(spec, ends, loop, trajectory, duration_s) -> close`` starts the server, hooks
+``attach_view(spec, ends, loop, trajectory, duration_s, scenario) -> close`` starts the server, hooks
 ``ends.feed.frame_observers`` (when there is a camera) and ``loop.step_observers``, prints
 the URL on stderr (stdout stays the summary's, for ``--json``) and returns the function that
 stops it.
@@ -18,7 +18,8 @@ from host.cli import CliError
 log = logging.getLogger(__name__)
 
 
-def attach_view(spec: str, ends, loop, trajectory, duration_s: float) -> Callable[[], None]:  # noqa: ANN001
+def attach_view(spec: str, ends, loop, trajectory, duration_s: float,  # noqa: ANN001
+                scenario: str | None = None) -> Callable[[], None]:
     from host.view import (CameraAnnotator, CameraAnnotatorConfig, TopDownConfig, TopDownRenderer, ViewConfig,
                            ViewPublisher, ViewServer, is_loopback, parse_bind, reference_path)
 
@@ -38,7 +39,7 @@ def attach_view(spec: str, ends, loop, trajectory, duration_s: float) -> Callabl
         arena = loop.config.arena
         renderer = TopDownRenderer(path, TopDownConfig(arena_m=(arena.width_m, arena.height_m) if arena else None,
                                                        margin_m=arena.margin_m if arena else 0.0))
-    info = {"run_dir": str(loop.run_log.folder), "scenario": _scenario_of(loop), "controller": loop.controller.name,
+    info = {"run_dir": str(loop.run_log.folder), "scenario": scenario, "controller": loop.controller.name,
             "feedback": "vision" if ends.feed is not None else "state",
             "where": "sim" if ends.world is not None else "bench", "duration_s": duration_s}
     server = ViewServer(publisher, renderer, config, info)
@@ -55,15 +56,3 @@ def attach_view(spec: str, ends, loop, trajectory, duration_s: float) -> Callabl
         print(f"live view: listening on {host}, not only this machine: there is no authentication, "
               "anyone who can reach the port can watch", file=sys.stderr, flush=True)
     return server.close
-
-
-def _scenario_of(loop) -> str | None:  # noqa: ANN001
-    # the run folder is named <time>-<scenario>-<controller> unless --log chose it; config.yaml has the truth
-    try:
-        import yaml
-
-        with open(loop.run_log.folder / "config.yaml", encoding="utf-8") as fh:
-            scenario = yaml.safe_load(fh).get("scenario")
-        return scenario.get("name") if isinstance(scenario, dict) else scenario
-    except Exception:  # noqa: BLE001 (a page title is not worth failing a run for)
-        return None

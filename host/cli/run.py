@@ -303,7 +303,8 @@ def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: 
         from host.cli.live_view import attach_view
         from host.trajectory import Trajectory
 
-        closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s))
+        closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
+                                   spec.scenario.name))
     return closers
 
 
