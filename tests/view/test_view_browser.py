@@ -7,6 +7,7 @@ The screenshot is kept at tests/output/live_view.png for a human to look at.
 
 from __future__ import annotations
 
+import os
 import re
 
 import cv2
@@ -15,6 +16,9 @@ import pytest
 from view_cdp import CHROMIUM, Chromium
 from view_helpers import OUTPUT
 
+# CI (.ci/run) sets REQUIRE_CHROMIUM=1: there a missing browser is a failure, not a skip
+if CHROMIUM is None and os.environ.get("REQUIRE_CHROMIUM") == "1":
+    raise RuntimeError("chromium is required (REQUIRE_CHROMIUM=1) but not installed: tools/install-system-deps.sh")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium; "
                                 "tools/install-system-deps.sh does it)")
 
