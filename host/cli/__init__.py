@@ -61,10 +61,19 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module in SUBCOMMANDS.items():
         mod = importlib.import_module(f"{__name__}.{module}")
         p = mod.add_parser(sub)
-        # also after the subcommand (``host run --sim -q``); SUPPRESS keeps the top level's value
-        _add_output_options(p, argparse.SUPPRESS, argparse.SUPPRESS)
+        # also after the subcommand (``host run --sim -q``, ``host bench view -q``); SUPPRESS keeps
+        # the top level's value when they are not given there
+        for each in _with_nested(p):
+            _add_output_options(each, argparse.SUPPRESS, argparse.SUPPRESS)
         p.set_defaults(_run=mod.run)
     return parser
+
+
+def _with_nested(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """The parser and the parsers of its own subcommands (``host bench view``, ``host calibrate floor``)."""
+    nested = [choice for action in parser._actions if isinstance(action, argparse._SubParsersAction)
+              for choice in action.choices.values()]
+    return [parser] + [q for n in nested for q in _with_nested(n)]
 
 
 def _add_output_options(parser: argparse.ArgumentParser, verbose_default: object, quiet_default: object) -> None:
