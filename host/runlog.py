@@ -45,6 +45,8 @@ def default_run_dir(root: str | Path, scenario: str, controller: str) -> Path:
 class RunLog:
     def __init__(self, folder: Path, config: Mapping[str, Any]) -> None:
         self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise FileExistsError(f"run folder '{self.folder}' is a file: give --log a folder name")
         self.folder.mkdir(parents=True, exist_ok=True)
         with open(self.folder / "config.yaml", "w", encoding="utf-8") as fh:
             yaml.safe_dump(_plain(config), fh, sort_keys=False)

@@ -111,3 +111,9 @@ def test_sigterm_and_ctrl_c_stop_flush_and_exit_0(tmp_path, signame):
     rows = steps.read_text().strip().splitlines()
     assert len(rows) - 1 == summary["steps"]  # every step that ran is in the log
     assert "interrupted" in (run / "events.log").read_text()
+
+
+def test_log_that_is_a_file_is_one_line(host_cli, tmp_path):
+    target = tmp_path / "not-a-folder"
+    target.write_text("x")
+    _one_line_error(host_cli("run", "--sim", "--duration", "0.5", "--log", str(target)), "is a file")
