@@ -30,6 +30,7 @@ from host.control.base import ControlInput, Controller
 from host.estimator import StateEstimate
 from host.interfaces import Clock, FirmwareState, Link, Pose2D, WheelDuty
 from host.metrics import summarise, timing_summary
+from host.observers import notify
 from host.model import RobotGeometry, wheel_speeds
 from host.runlog import STEP_COLUMNS, RunLog
 from host.scenario import Arena
@@ -39,7 +40,8 @@ log = logging.getLogger(__name__)
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
-# sees every step's row (STEP_COLUMNS) after it is logged: progress, live view; must return quickly
+# sees every step's row (STEP_COLUMNS) after it is logged: progress, live view; must return
+# quickly, and one that raises is switched off (host.observers)
 StepObserver = Callable[[Sequence[float]], None]
 
 
@@ -280,11 +282,12 @@ class ControlLoop:
                float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),
                duty.right, duty.left, float(saturated), float(est.valid),
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
-               telemetry.battery_v if telemetry is not None else math.nan, host_ms]
+               telemetry.battery_v if telemetry is not None else math.nan, host_ms,
+               (self.clock.now_s() - telemetry.receive_time_s) * 1e3 if telemetry is not None else math.nan]
         self._rows.extend(row)
         self.run_log.step(row)
-        for observe in self.step_observers:
-            observe(row)
+        if self.step_observers:
+            notify(self.step_observers, row)
         return True
 
     def _outside_arena(self, q: np.ndarray) -> bool:

@@ -18,6 +18,7 @@ sim, whose clock waits for the host, the queue blocks instead, so nothing is lef
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 import queue
@@ -180,6 +181,11 @@ class Snapshot:
             cv2.imwrite(str(self.folder / "frame.jpg"), frame.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
 
 
+def _first_at_or_after(rows: list[int], row: int) -> int | None:
+    k = bisect.bisect_left(rows, row)
+    return rows[k] if k < len(rows) else None
+
+
 def _crc32(image: np.ndarray) -> int:
     return zlib.crc32(np.ascontiguousarray(image).data)
 
@@ -228,7 +234,9 @@ class Recording:
                                  "the file is damaged or not a recording")
         cols = self.columns
         size = (int(self.meta.get("height_px", 0)), int(self.meta.get("width_px", 0)))
-        row_of = {int(c): r for r, c in enumerate(cols["crc32"])}
+        rows_of: dict[int, list[int]] = {}  # checksum → its rows, in order (a still scene repeats one)
+        for r, c in enumerate(cols["crc32"]):
+            rows_of.setdefault(int(c), []).append(r)
         expected, yielded, failures = 0, 0, 0
         finished = False  # (not when the consumer stopped early)
         try:
@@ -241,9 +249,8 @@ class Recording:
                     continue
                 failures = 0
                 crc = _crc32(image) if image is not None and image.shape[:2] == size else None
-                # the expected row first: two identical frames (a still, noiseless scene) share a checksum
-                row = expected if crc == int(cols["crc32"][expected]) else row_of.get(crc)
-                if row is None or row < expected:
+                row = _first_at_or_after(rows_of.get(crc, []), expected) if crc is not None else None
+                if row is None:
                     expected += 1  # a damaged frame, in the place of the next one expected
                     continue
                 yielded += 1
@@ -261,6 +268,8 @@ class Recording:
                           "what was recorded) were skipped", on_problem)
 
     def _problem(self, message: str, on_problem: Callable[[str], None] | None) -> None:
+        if message in self.problems:  # a second pass over the frames (replay --control) finds it again
+            return
         self.problems.append(message)
         if on_problem:
             on_problem(message)

@@ -153,14 +153,16 @@ class LoggedPacer:
 
 
 class LoggedLink:
-    """A link that answers as the run's firmware did at each step (state, battery), and keeps
-    what the replayed controller sends."""
+    """A link that answers as the run's firmware did at each step (state, battery voltage,
+    age of the newest report), and keeps what the replayed controller sends."""
 
     def __init__(self, clock: Clock, t0_s: float, steps: dict[str, np.ndarray]) -> None:
         self.clock, self.t0_s = clock, t0_s
         self.times = steps["t_s"]
         self.armed = steps["armed"]
-        self.battery_v = steps.get("battery_v", np.full(len(self.times), math.nan))
+        nan = np.full(len(self.times), math.nan)
+        self.battery_v = steps.get("battery_v", nan)
+        self.age_s = steps.get("telemetry_age_ms", nan) / 1e3
         self.sent = 0
 
     def _row(self) -> int:
@@ -186,8 +188,9 @@ class LoggedLink:
         if armed and not math.isfinite(battery):
             return None  # the run had no telemetry (the ideal drive)
         state = FirmwareState.ARMED if armed else FirmwareState.DISARMED
-        return Telemetry(self.clock.now_s(), 0, 0, WheelDuty.zero(), battery if math.isfinite(battery) else 0.0,
-                         state)
+        age = float(self.age_s[k]) if math.isfinite(self.age_s[k]) else 0.0  # the link-lost rule reads the age
+        return Telemetry(self.clock.now_s() - age, 0, 0, WheelDuty.zero(),
+                         battery if math.isfinite(battery) else 0.0, state)
 
     def close(self) -> None:
         pass

@@ -29,6 +29,7 @@ STEP_COLUMNS = (
     "moving",  # 1 when the controller drove the motors, 0 while motion is held
     "battery_v",  # from the firmware's telemetry (NaN without one): the torque → PWM map uses it
     "host_ms",  # wall time from the frame's arrival (or the tick) to the command written
+    "telemetry_age_ms",  # how old the newest telemetry was at this step (NaN: none): the link-lost rule reads it
 )
 
 

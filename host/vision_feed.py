@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from host.interfaces import Camera, EndOfStream, Frame, PoseMeasurement
+from host.observers import notify
 
 MeasureFn = Callable[[Frame], list[PoseMeasurement]]
 # sees every frame with the robot's measurement when it is handed to the estimator (recorder,
-# live view): on the loop thread, so it must return quickly
+# live view): on the loop thread, so it must return quickly; one that raises is switched off
 FrameObserver = Callable[[Frame, PoseMeasurement], None]
 
 
@@ -69,8 +70,8 @@ class VisionFeed:
         out: list[PoseMeasurement] = []
         for frame, found in pending:
             # observed at the hand-over, not on arrival: a replay then knows which step used it
-            for observe in self.frame_observers:
-                observe(frame, found[0])
+            if self.frame_observers:
+                notify(self.frame_observers, frame, found[0])
             out.extend(found)
         return out
 

@@ -168,3 +168,81 @@ def test_record_needs_camera_frames(tmp_path: Path, capsys) -> None:
     assert main(["run", "--sim", "--scenario", "paper", "--duration", "0.1", "--record",
                  "--log", str(tmp_path / "r")]) == 2
     assert "--feedback vision" in capsys.readouterr().err
+
+
+def test_control_replay_is_exact_through_a_link_loss_and_re_arm(tmp_path: Path, capsys) -> None:
+    """The firmware's failsafe, the host's link-lost hold and the re-arm: the replay's link
+    answers with the logged state and telemetry age, so the offline loop holds where the run did."""
+    run = tmp_path / "cut"
+    assert main(["run", "--sim", "--duration", "5", "--firmware", "model", "--fault", "link_cut@1.5-2.5",
+                 "--record", "--log", str(run), "-q", "--json"]) == 0
+    events = _json_out(capsys)["safety_events"]
+    assert events["link_lost"] == 1 and events["rearmed"] == 1
+    assert main(["replay", str(run), "--control", "--json", "-q"]) == 0
+    s = _json_out(capsys)
+    assert s["moving_disagreements"] == 0 and s["duty_max_vs_log"] < 1e-6
+
+
+def test_replay_never_writes_over_a_run(recorded_run: Path, tmp_path: Path, capsys) -> None:
+    before = (recorded_run / "steps.csv").read_bytes()
+    for out in (recorded_run, recorded_run / "recording"):
+        assert main(["replay", str(recorded_run), "--control", "--out", str(out), "-q"]) == 2
+        assert "the recorded run itself" in capsys.readouterr().err
+    other = tmp_path / "other"
+    assert main(["run", "--sim", "--duration", "0.2", "--feedback", "state", "--log", str(other), "-q"]) == 0
+    assert main(["replay", str(recorded_run), "--out", str(other), "-q"]) == 2
+    assert "holds another run" in capsys.readouterr().err
+    assert (recorded_run / "steps.csv").read_bytes() == before
+    # a previous replay's folder may be replayed into again
+    again = tmp_path / "again"
+    for _ in range(2):
+        assert main(["replay", str(recorded_run), "--control", "--out", str(again), "-q"]) == 0
+
+
+def test_a_problem_is_named_once_even_when_the_frames_are_read_twice(recorded_run: Path, tmp_path: Path,
+                                                                     capsys) -> None:
+    run = _copy(recorded_run, tmp_path)
+    video = run / "recording" / "video.mkv"
+    with open(video, "r+b") as fh:
+        fh.truncate(int(video.stat().st_size * 0.8))
+    assert main(["replay", str(run), "--control", "--json", "-q"]) == 1
+    captured = capsys.readouterr()
+    s = json.loads(captured.out.strip().splitlines()[-1])
+    assert len(s["problems"]) == 1 and captured.err.count("truncated") == 1
+
+
+def test_checksums_find_the_frames_again_in_a_still_scene(monkeypatch) -> None:
+    """Identical frames share a checksum: after a lost frame the next one must get its own row,
+    not the last row with the same pixels."""
+    import zlib
+
+    import host.recording as R
+
+    still = np.zeros((4, 4, 3), np.uint8)
+    moved = still.copy()
+    moved[0, 0] = 1
+    images = [still] * 5 + [moved] + [still] * 4
+    n = len(images)
+    cols = {c: np.zeros(n) for c in R.FRAME_COLUMNS}
+    cols["crc32"] = np.array([zlib.crc32(i.tobytes()) for i in images], float)
+    cols["capture_time_s"] = cols["handed_time_s"] = np.arange(n) / 30
+    cols["index"] = np.arange(n, dtype=float)
+    decoded = images[:5] + images[6:]  # the decoder lost frame 5
+
+    class Capture:
+        def __init__(self, *_):
+            self.queue = list(decoded)
+
+        def isOpened(self):
+            return True
+
+        def read(self):
+            return (True, self.queue.pop(0)) if self.queue else (False, None)
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(R.cv2, "VideoCapture", Capture)
+    rec = R.Recording(Path("/nonexistent"), {"video": "v.mkv", "height_px": 4, "width_px": 4}, cols)
+    assert [row for row, _ in rec.frames()] == [0, 1, 2, 3, 4, 6, 7, 8, 9]
+    assert rec.problems == ["1 damaged frames (unreadable, or pixels that differ from what was recorded) were skipped"]

@@ -21,13 +21,10 @@ log = logging.getLogger(__name__)
 def attach_view(spec: str, ends, loop, trajectory, duration_s: float,  # noqa: ANN001
                 scenario: str | None = None) -> Callable[[], None]:
     from host.view import (CameraAnnotator, CameraAnnotatorConfig, TopDownConfig, TopDownRenderer, ViewConfig,
-                           ViewPublisher, ViewServer, is_loopback, parse_bind, reference_path)
+                           ViewPublisher, ViewServer, is_loopback, reference_path)
 
-    try:
-        host, port = parse_bind(spec)
-        config = ViewConfig(host=host, port=port)
-    except ValueError as exc:
-        raise CliError(f"--view {spec}: {exc}") from None
+    host, port = _parse(spec)
+    config = ViewConfig(host=host, port=port)
     path = reference_path(trajectory)
     model = getattr(ends.localiser, "model", None)
     publisher = ViewPublisher()
@@ -46,13 +43,43 @@ def attach_view(spec: str, ends, loop, trajectory, duration_s: float,  # noqa: A
     try:
         url = server.start()
     except OSError as exc:
-        if exc.errno == errno.EADDRINUSE:
-            raise CliError(f"--view: port {port} on {host} is in use: pick another (--view {host}:{port + 1}) "
-                           f"or let the system choose (--view {host}:0)") from None
-        raise CliError(f"--view: cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        raise _cannot_listen(host, port, exc) from None
     loop.step_observers.append(publisher.on_step)
     print(f"live view: {url}", file=sys.stderr, flush=True)
     if not is_loopback(host):
         print(f"live view: listening on {host}, not only this machine: there is no authentication, "
               "anyone who can reach the port can watch", file=sys.stderr, flush=True)
     return server.close
+
+
+def check_view_address(spec: str) -> None:
+    """Fail before anything is composed (on the bench: before the robot is armed) when the
+    view's address is malformed or taken; ``attach_view`` binds it for real later."""
+    import socket
+
+    host, port = _parse(spec)
+    if port == 0:
+        return
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server does
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            raise _cannot_listen(host, port, exc) from None
+
+
+def _parse(spec: str) -> tuple[str, int]:
+    from host.view import parse_bind
+
+    try:
+        return parse_bind(spec)
+    except ValueError as exc:
+        raise CliError(f"--view {spec}: {exc}") from None
+
+
+def _cannot_listen(host: str, port: int, exc: OSError) -> CliError:
+    if exc.errno == errno.EADDRINUSE:
+        return CliError(f"--view: port {port} on {host} is in use: pick another (--view {host}:{port + 1}) "
+                        f"or let the system choose (--view {host}:0)")
+    return CliError(f"--view: cannot listen on {host}:{port}: {exc.strerror or exc}")

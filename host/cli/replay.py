@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     recording = open_recording(args.run_dir)
     run_dir = recording.folder.parent if recording.folder.name == "recording" else None
     out = Path(args.out) if args.out else (run_dir or recording.folder) / "replay"
+    _check_out(out, recording.folder, run_dir)
     out.mkdir(parents=True, exist_ok=True)
     localiser = load_localiser(*recording.calibration_files())
     robot = str(recording.meta.get("robot", "robot"))
@@ -57,6 +58,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"host replay: warning: {problem}", file=sys.stderr)
     print_summary(summary, args.json)
     return 1 if recording.problems else 0
+
+
+def _check_out(out: Path, recording_dir: Path, run_dir: Path | None) -> None:
+    """A replay writes a run folder of its own: never over the run it replays, or another run."""
+    target = out.resolve()
+    if target in {recording_dir.resolve(), *([run_dir.resolve()] if run_dir else [])}:
+        raise CliError(f"--out {out} is the recorded run itself: give another folder (default: RUN_DIR/replay)")
+    config = target / "config.yaml"
+    if (target / "steps.csv").is_file() and not (config.is_file() and "replay_of:" in config.read_text(errors="replace")):
+        raise CliError(f"--out {out} holds another run (steps.csv): give an empty folder or a previous replay's")
 
 
 def _replay_control(args: argparse.Namespace, recording, run_dir: Path | None, out: Path) -> dict:  # noqa: ANN001

@@ -88,8 +88,12 @@ class _StopOnSignals:
 
     def __init__(self, loop) -> None:
         self.loop = loop
+        self.closing = False  # after the loop: the recorder and the view are being closed
 
     def _handler(self, signum, frame) -> None:  # noqa: ANN001
+        if self.closing:
+            log.warning("finishing the recording and the run log: a moment")
+            return
         if self.loop.stop_requested:
             raise KeyboardInterrupt
         self.loop.request_stop()
@@ -200,6 +204,10 @@ def _run(args: argparse.Namespace) -> int:
     spec = resolve_spec(args)
     if args.record and spec.feedback != "vision":
         raise CliError("--record saves camera frames: state feedback has none (add --feedback vision)")
+    if args.view:
+        from host.cli.live_view import check_view_address
+
+        check_view_address(args.view)  # before the robot is armed
     if args.sim:
         speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
         if speed < 0:
@@ -212,8 +220,9 @@ def _run(args: argparse.Namespace) -> int:
 
     folder = Path(args.log) if args.log else None
     try:
+        # progress in the sim only: on the bench it would mix with the arming prompts
         summary, folder = drive(spec, ends, folder, lambda loop, folder: _attach_observers(args, ends, loop, folder, spec),
-                                progress_label=None if args.quiet else "host run")
+                                progress_label="host run" if args.sim and not args.quiet else None)
     finally:
         ends.close()  # STOP to the firmware, cameras released, whatever happened above
     _print_summary(args, summary, folder)
@@ -249,19 +258,20 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
                        arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
-    attached = attach(loop, folder) if attach else []
+    attached = attach(loop, folder) if attach else []  # (closes its own part if it fails)
     if progress_label:
         from host.cli.progress import Progress
 
         progress = Progress(progress_label, spec.duration_s, "s")
-        loop.step_observers.append(lambda row: progress.update(row[0]))
+        # a row is stamped with its step's start: the step ends one period later
+        loop.step_observers.append(lambda row: progress.update(row[0] + period))
         attached.append(progress.close)
-    try:
-        with _StopOnSignals(loop):
+    with _StopOnSignals(loop) as signals:
+        try:
             summary = loop.run()
-    finally:
-        for close in reversed(attached):
-            close()
+        finally:
+            signals.closing = True  # the recording is being finished: a signal now waits for it
+            close_each(attached)
     summary = {"controller": spec.controller, "scenario": scenario.name, "feedback": spec.feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
     if summary.get("frames") and summary.get("duration_s"):
@@ -273,6 +283,16 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
     summary["timing_warnings"] = warnings
     run_log.close(summary)
     return summary, folder
+
+
+def close_each(closers: list) -> None:
+    """Close every observer, in order, whatever one of them raises: one failure must not
+    cost the others (or the run log) their data."""
+    for close in closers:
+        try:
+            close()
+        except Exception as exc:  # noqa: BLE001
+            log.error("closing %s failed: %s", getattr(close, "__qualname__", close), exc)
 
 
 def attach_snapshot(ends, loop, folder: Path) -> list:  # noqa: ANN001
@@ -287,11 +307,24 @@ def attach_snapshot(ends, loop, folder: Path) -> list:  # noqa: ANN001
 def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec) -> list:  # noqa: ANN001
     """Recorder and live view: they watch the frames and the steps; returns their closers."""
     closers = attach_snapshot(ends, loop, folder)
+    try:
+        _attach_recorder_and_view(args, ends, loop, folder, spec, closers)
+    except BaseException:
+        close_each(closers)
+        raise
+    return closers
+
+
+def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec,  # noqa: ANN001
+                              closers: list) -> None:
     if args.record:
         from host.recording import Recorder
 
         recorder = Recorder(folder / "recording", ends.localiser, ends.clock, robot=ends.feed.robot,
-                            block_when_full=args.sim, source="sim" if args.sim else f"camera {args.camera}")
+                            # an unpaced sim waits for the writer (its clock waits too); the bench and a
+                            # sim in real time never wait: a frame that does not fit is left out
+                            block_when_full=args.sim and getattr(ends.clock, "wall_speed", None) is None,
+                            source="sim" if args.sim else f"camera {args.camera}")
         ends.feed.frame_observers.append(recorder.on_frame)
 
         def close_recorder() -> None:
@@ -305,7 +338,6 @@ def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: 
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name))
-    return closers
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
