@@ -48,6 +48,7 @@ class RunRecord:
     events: list[str] = field(default_factory=list)
     frame: np.ndarray | None = None  # a camera frame (BGR) for the path overlay
     camera: Any = None  # its CameraModel
+    marker_height_m: float = 0.0  # poses are measured on the marker's plane: drawn there too
 
     @property
     def has_truth(self) -> bool:
@@ -70,22 +71,25 @@ def load_run(folder: str | Path) -> RunRecord:
         pass  # a run still going, or killed: the steps are there
     if (folder / "events.log").is_file():
         rec.events = (folder / "events.log").read_text(encoding="utf-8", errors="replace").splitlines()
-    rec.frame, rec.camera = _camera_frame(folder)
+    rec.frame, rec.camera, rec.marker_height_m = _camera_frame(folder)
     return rec
 
 
-def _camera_frame(folder: Path) -> tuple[np.ndarray | None, Any]:
-    """A frame and the calibration it was taken with: the run's snapshot, else its recording."""
+def _camera_frame(folder: Path) -> tuple[np.ndarray | None, Any, float]:
+    """A frame, the calibration it was taken with and the marker's height: the run's
+    snapshot, else its recording."""
     import cv2
 
     from host.vision.geometry import load_camera_model
+    from host.vision.marker import MarkerSet
 
     for image, calib in ((folder / "frame.jpg", folder / "calibration"), (None, folder / "recording")):
         if not (calib / "camera.yaml").is_file() or not (calib / "floor.yaml").is_file():
             continue
         try:
             model = load_camera_model(calib / "camera.yaml", calib / "floor.yaml")
-        except ValueError:
+            height_m = MarkerSet.load(calib / "markers.yaml").robots[0].height_m
+        except (ValueError, OSError, IndexError):
             continue
         frame = None
         if image is not None and image.is_file():
@@ -96,15 +100,11 @@ def _camera_frame(folder: Path) -> tuple[np.ndarray | None, Any]:
             cap.release()
             frame = frame if ok else None
         if frame is not None:
-            return frame, model
-    return None, None
+            return frame, model, height_m
+    return None, None, 0.0
 
 
 # ------------------------------------------------------------------------------ picture
-def draw_report(run_dirs: Sequence[str | Path], out_png: str | Path) -> Path:
-    return draw_runs([load_run(d) for d in run_dirs], out_png)
-
-
 def draw_runs(runs: Sequence[RunRecord], out_png: str | Path) -> Path:
     import matplotlib
 
@@ -163,7 +163,7 @@ def _camera_path(ax, run: RunRecord, tag: str) -> bool:  # noqa: ANN001
     for xs, ys, style, name in ((c["x_ref_m"], c["y_ref_m"], "w--", "reference"), (x, y, "C1", label)):
         ok = np.isfinite(xs) & np.isfinite(ys)
         if ok.any():
-            uv = run.camera.floor_to_pixel(np.column_stack([xs[ok], ys[ok], np.zeros(ok.sum())]))
+            uv = run.camera.floor_to_pixel(np.column_stack([xs[ok], ys[ok], np.full(ok.sum(), run.marker_height_m)]))
             ax.plot(uv[:, 0], uv[:, 1], style, lw=1.2, label=name)
     h, w = run.frame.shape[:2]
     ax.set_xlim(0, w), ax.set_ylim(h, 0)

@@ -22,7 +22,7 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("report")
     out = {"vision": root / "vision", "state": root / "state"}
     assert main(["run", "--sim", "--scenario", "bench", "--feedback", "vision", "--duration", "3",
-                 "--log", str(out["vision"]), "-q"]) == 0
+                 "--record", "--log", str(out["vision"]), "-q"]) == 0
     assert main(["run", "--sim", "--scenario", "bench", "--feedback", "state", "--duration", "3",
                  "--log", str(out["state"]), "-q"]) == 0
     return out
@@ -36,6 +36,20 @@ def test_a_camera_run_keeps_a_frame_and_its_calibration(runs: dict[str, Path]) -
     (u, v), = rec.camera.floor_to_pixel(np.array([[x, y, 0.0]]))
     assert 0 <= u < 640 and 0 <= v < 480
     assert load_run(runs["state"]).frame is None
+
+
+def test_the_overlay_puts_measured_poses_on_the_marker(runs: dict[str, Path]) -> None:
+    """Poses are measured on the marker's plane: projected there they land on the pixel the
+    tracker found (projected onto the floor they would miss by several pixels)."""
+    from host.recording import open_recording
+
+    rec = load_run(runs["vision"])
+    assert rec.marker_height_m > 0.05
+    c = open_recording(runs["vision"]).columns
+    ok = np.isfinite(c["x_m"])
+    uv = rec.camera.floor_to_pixel(np.column_stack([c["x_m"][ok], c["y_m"][ok], np.full(ok.sum(), rec.marker_height_m)]))
+    miss_px = np.hypot(uv[:, 0] - c["u_px"][ok], uv[:, 1] - c["v_px"][ok])
+    assert np.max(miss_px) < 0.5
 
 
 def test_report_has_the_camera_panel_only_for_camera_runs(runs: dict[str, Path], capsys) -> None:

@@ -52,7 +52,7 @@ def nominal_inertia_nu(gains: GainSet, d_m: float) -> np.ndarray:
     return np.diag([m[0], m[2] + m[0] * d_m**2])
 
 
-def estimator_config(scenario: Scenario, camera_fps: float) -> EstimatorConfig:
+def estimator_config(scenario: Scenario) -> EstimatorConfig:
     known = {f.name for f in dataclasses.fields(EstimatorConfig)}
     unknown = sorted(set(scenario.estimator) - known)
     if unknown:
@@ -179,7 +179,6 @@ def _at_time(clock, t_s: float, action: Callable[[], None]) -> None:
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
                          clock, world, seed: int, faults, host_actuator: Actuator) -> None:
     from host.vision.localiser import Localiser
-    from host.vision_feed import VisionFeed
     from sim.camera import SoftwareCamera, load_software_camera_config
     from sim.faults import FaultyCamera
 
@@ -190,11 +189,8 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     if faults:
         camera = FaultyCamera(camera, faults)
     localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
-    feed = VisionFeed(camera, localiser.measure, robot)
-    est_cfg = estimator_config(scenario, cam_cfg.fps)
-    model = LinearInputModel(host_actuator, profile.geometry,
-                             nominal_inertia_nu(gains, profile.geometry.com_offset_m))
-    estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
+    est_cfg = estimator_config(scenario)
+    feed, estimator = vision_estimator(camera, localiser, robot, host_actuator, profile, gains, est_cfg)
     lost_in_camera = lambda: {"frames_dropped": getattr(camera, "frames_dropped", 0)  # noqa: E731
                               + getattr(camera, "frames_withheld", 0)}
     _use_vision(ends, feed, estimator, localiser, est_cfg, lost_in_camera)
@@ -203,6 +199,18 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
                                 "drop_probability": cam_cfg.drop_probability,
                                 "distractors": len(cam_cfg.distractors)}
     ends.closers.append(camera.close)
+
+
+def vision_estimator(camera, localiser, robot: str, actuator: Actuator, profile: RobotProfile, gains: GainSet,  # noqa: ANN001
+                     config: EstimatorConfig):
+    """(feed, estimator) for poses from ``camera``: the one way the sim, the bench and a replay
+    build them (a replay is exact only while they are built alike)."""
+    from host.vision_feed import VisionFeed
+
+    feed = VisionFeed(camera, localiser.measure, robot)
+    d_m = profile.geometry.com_offset_m
+    model = LinearInputModel(actuator, profile.geometry, nominal_inertia_nu(gains, d_m))
+    return feed, VisionEstimator(model, d_m, config, feed.poll)
 
 
 def _use_vision(ends: LoopEnds, feed, estimator: VisionEstimator, localiser, est_cfg: EstimatorConfig,
@@ -313,7 +321,6 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
     from host.loop import FramePacer
     from host.vision.localiser import load_localiser
     from host.vision.sources import open_camera
-    from host.vision_feed import VisionFeed
 
     files = _bench_files(Path(calibration_dir))
     localiser = load_localiser(files["camera.yaml"], files["floor.yaml"], files["markers.yaml"])
@@ -332,10 +339,8 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
     closers.append(link.close)
     info = link.connect()
     robot = localiser.markers.robots[0].name if hasattr(localiser, "markers") else "robot"
-    feed = VisionFeed(camera, localiser.measure, robot)
-    model = LinearInputModel(host_actuator, profile.geometry, nominal_inertia_nu(gains, profile.geometry.com_offset_m))
-    est_cfg = estimator_config(scenario, 0.0)
-    estimator = VisionEstimator(model, profile.geometry.com_offset_m, est_cfg, feed.poll)
+    est_cfg = estimator_config(scenario)
+    feed, estimator = vision_estimator(camera, localiser, robot, host_actuator, profile, gains, est_cfg)
     if not confirm(f"firmware {info.firmware_version} on {port} ({info.board}), failsafe "
                    f"{info.failsafe_timeout_ms} ms. Arm the motors and start?"):
         for fn in reversed(closers):
@@ -378,7 +383,6 @@ def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_sett
     from host.config import from_mapping
     from host.replay import LoggedLink, LoggedPacer, RecordedCamera, logged_truth
     from host.vision.localiser import load_localiser
-    from host.vision_feed import VisionFeed
 
     t0 = recording.meta.get("loop_t0_s")
     if t0 is None:
@@ -390,12 +394,10 @@ def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_sett
     localiser = load_localiser(*recording.calibration_files())
     pacer = LoggedPacer(clock, float(t0), steps["t_s"], spec.duration_s)
     camera = RecordedCamera(recording, pacer.next_step_s)
-    feed = VisionFeed(camera, localiser.measure, str(recording.meta.get("robot", "robot")))
     est_cfg = (from_mapping(EstimatorConfig, estimator_settings, "config.yaml: estimator") if estimator_settings
-               else estimator_config(spec.scenario, 0.0))
-    d_m = spec.profile.geometry.com_offset_m
-    model = LinearInputModel(spec.host_actuator, spec.profile.geometry, nominal_inertia_nu(spec.gains, d_m))
-    estimator = VisionEstimator(model, d_m, est_cfg, feed.poll)
+               else estimator_config(spec.scenario))
+    feed, estimator = vision_estimator(camera, localiser, str(recording.meta.get("robot", "robot")),
+                                       spec.host_actuator, spec.profile, spec.gains, est_cfg)
     ends = LoopEnds(clock, pacer, estimator, LoggedLink(clock, float(t0), steps),
                     truth_fn=logged_truth(float(t0), steps), closers=[camera.close],
                     described={"replay_of": str(recording.folder)})

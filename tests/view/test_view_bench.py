@@ -8,7 +8,7 @@ def test_bench_view_reports_both_kinds(host_cli):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("realtime_factor_no_view", "realtime_factor_view", "realtime_factor_ratio",
-                "latency_ms_p99_no_view", "latency_ms_p99_view", "client_frames", "client_trace_samples"):
+                "host_ms_p99_no_view", "host_ms_p99_view", "client_frames", "client_trace_samples"):
         assert key in out
     assert out["realtime_factor_no_view"] > 0 and out["realtime_factor_view"] > 0
     assert len(out["realtime_factor_runs_view"]) == 1
