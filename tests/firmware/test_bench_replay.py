@@ -67,8 +67,11 @@ def test_bench_run_on_a_replayed_video_and_the_real_firmware(built_firmware, rec
         run = tmp_path / "run"
         r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--camera", str(recording), "--port", fw.port_url,
                             "--calibration", str(calibration_dir), "--yes", "--duration", "4", "--json",
-                            "--record", "--log", str(run)], capture_output=True, text=True, timeout=120, cwd=REPO)
+                            "--record", "--view", "127.0.0.1:0", "--log", str(run)],
+                           capture_output=True, text=True, timeout=120, cwd=REPO)
         assert r.returncode == 0, r.stderr
+        assert "live view: http://127.0.0.1:" in r.stderr  # the bench path serves the view too
+        assert "host run:" not in r.stderr  # no progress lines on the bench (prompts come first)
         s = json.loads(r.stdout.strip().splitlines()[-1])
         assert s["frames"] >= 90 and s["frames_not_found"] <= 2
         assert s["link"]["commands_sent"] >= 90 and s["link"]["telemetry_received"] > 20
