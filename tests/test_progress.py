@@ -81,12 +81,12 @@ def test_a_terminal_gets_a_bar(tmp_path) -> None:
 
 
 def test_quiet_and_verbose_parse_before_and_after_any_subcommand() -> None:
-    from host.cli import build_parser
+    from host.cli import parse_args
 
-    parser = build_parser()
     for argv in (["-q", "bench", "view"], ["bench", "view", "-q"], ["calibrate", "motor", "--sim", "--quiet"],
                  ["replay", "x", "-q"]):
-        assert parser.parse_args(argv).quiet is True, argv
-    assert parser.parse_args(["bench", "view"]).quiet is False
-    assert parser.parse_args(["run", "--sim", "-vv"]).verbose == 2
-    assert parser.parse_args(["-v", "run", "--sim"]).verbose == 1
+        assert parse_args(argv).quiet is True, argv
+    assert parse_args(["bench", "view"]).quiet is False
+    assert parse_args(["run", "--sim", "-vv"]).verbose == 2
+    assert parse_args(["-v", "run", "--sim"]).verbose == 1
+    assert parse_args(["-v", "run", "--sim", "-v"]).verbose == 2  # counted wherever they stand

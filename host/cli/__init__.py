@@ -61,10 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module in SUBCOMMANDS.items():
         mod = importlib.import_module(f"{__name__}.{module}")
         p = mod.add_parser(sub)
-        # also after the subcommand (``host run --sim -q``, ``host bench view -q``); SUPPRESS keeps
-        # the top level's value when they are not given there
+        # also after the subcommand (``host run --sim -q``, ``host bench view -q``), counted apart
+        # and added to the top level's by parse_args
         for each in _with_nested(p):
-            _add_output_options(each, argparse.SUPPRESS, argparse.SUPPRESS)
+            _add_output_options(each, argparse.SUPPRESS, argparse.SUPPRESS, suffix="_after")
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -76,16 +76,24 @@ def _with_nested(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParse
     return [parser] + [q for n in nested for q in _with_nested(n)]
 
 
-def _add_output_options(parser: argparse.ArgumentParser, verbose_default: object, quiet_default: object) -> None:
-    parser.add_argument("-v", "--verbose", action="count", default=verbose_default,
+def _add_output_options(parser: argparse.ArgumentParser, verbose_default: object, quiet_default: object,
+                        suffix: str = "") -> None:
+    parser.add_argument("-v", "--verbose", action="count", default=verbose_default, dest=f"verbose{suffix}",
                         help="more log output (-vv: debug)")
-    parser.add_argument("-q", "--quiet", action="store_true", default=quiet_default,
-                        help="no progress and no log output below errors")
+    parser.add_argument("-q", "--quiet", action="store_true", default=quiet_default, dest=f"quiet{suffix}",
+                        help="no progress and no log output below errors (wins over -v)")
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line, with -v/-q counted wherever they stand (``host -v run -v`` is -vv)."""
+    args = build_parser().parse_args(argv)
+    args.verbose += vars(args).pop("verbose_after", 0) or 0
+    args.quiet = args.quiet or bool(vars(args).pop("quiet_after", False))
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_args(argv)
     level = logging.ERROR if args.quiet else logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(
         level=level,
