@@ -23,7 +23,7 @@ sim: setup
 	rm -rf $(RUN)
 	$(HOST) run --sim --log $(RUN)
 	$(HOST) report $(RUN)
-	@echo "run folder: $(RUN) (summary.json, steps.csv, report.png)"
+	@echo "run folder: $(RUN) (summary.json, steps.csv, report.png, report.html)"
 
 firmware: deps
 	$(MAKE) -C firmware
