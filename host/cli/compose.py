@@ -375,7 +375,8 @@ def _plain_stats(stats: dict[str, Any]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------ replay
-def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_settings: dict[str, Any] | None) -> LoopEnds:  # noqa: ANN001
+def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_settings: dict[str, Any] | None,  # noqa: ANN001
+                   wall_speed: float | None = None) -> LoopEnds:
     """The ends of an offline replay (``host replay --control``): the recorded frames handed
     over when the run took them, the loop ticking at the logged times, a link that answers
     as the run's firmware did. ``spec`` is the run's :class:`host.cli.run.RunSpec`."""
@@ -390,7 +391,7 @@ def compose_replay(spec, recording, steps: dict[str, np.ndarray], estimator_sett
 
         raise CliError("the recording was not closed, so the loop's start time is unknown: "
                        "--control cannot line the frames up with the steps (the vision replay still works)")
-    clock = VirtualClock(start_s=float(t0))
+    clock = VirtualClock(start_s=float(t0), wall_speed=wall_speed)
     localiser = load_localiser(*recording.calibration_files())
     pacer = LoggedPacer(clock, float(t0), steps["t_s"], spec.duration_s)
     camera = RecordedCamera(recording, pacer.next_step_s)

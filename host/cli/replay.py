@@ -3,6 +3,7 @@ run again on a recording (``host run --record``), compared with what the run log
 
     host replay runs/demo                 # poses vs the log (and vs the truth, for a sim run)
     host replay runs/demo --control       # + the estimator and controller offline, vs the log
+    host replay runs/demo --control --view 8765    # ... watched in the browser, in real time
     host report runs/demo runs/demo/replay
 
 Exit status: 0; 1 when the recording is damaged (what is intact was replayed, and each
@@ -27,6 +28,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--control", action="store_true",
                    help="also run the estimator and controller offline on the recording and compare with the log")
     p.add_argument("--out", metavar="DIR", help="where to write the replay (default: RUN_DIR/replay)")
+    p.add_argument("--view", metavar="[HOST:]PORT",
+                   help="with --control: watch the replay in the live view (as 'host run --view')")
+    p.add_argument("--speed", type=float, metavar="FACTOR",
+                   help="with --control: times real time (default: 1 with --view, else as fast as it goes)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     return p
 
@@ -37,6 +42,14 @@ def run(args: argparse.Namespace) -> int:
     from host.replay import replay_vision, write_poses
     from host.vision.localiser import load_localiser
 
+    if (args.view or args.speed is not None) and not args.control:
+        raise CliError("--view and --speed replay the loop: add --control")
+    if args.speed is not None and args.speed < 0:
+        raise CliError("--speed must be 0 (as fast as it goes) or positive")
+    if args.view:
+        from host.cli.live_view import check_view_address
+
+        check_view_address(args.view)
     recording = open_recording(args.run_dir)
     run_dir = recording.folder.parent if recording.folder.name == "recording" else None
     out = Path(args.out) if args.out else (run_dir or recording.folder) / "replay"
@@ -85,10 +98,21 @@ def _replay_control(args: argparse.Namespace, recording, run_dir: Path | None, o
     logged = read_steps(run_dir)
     if len(logged["t_s"]) == 0:
         raise CliError(f"'{run_dir}/steps.csv' has no steps to replay")
-    ends = compose_replay(spec, recording, logged, config.get("estimator"))
+    speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
+    ends = compose_replay(spec, recording, logged, config.get("estimator"), wall_speed=speed or None)
+
+    def attach(loop, folder: Path) -> list:  # noqa: ANN001
+        closers = attach_snapshot(ends, loop, folder)
+        if args.view:
+            from host.cli.live_view import attach_view
+            from host.trajectory import Trajectory
+
+            closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
+                                       f"{spec.scenario.name} (replay of {run_dir.name})"))
+        return closers
+
     try:
-        summary, _ = drive(spec, ends, out, lambda loop, folder: attach_snapshot(ends, loop, folder),
-                           progress_label=None if args.quiet else "host replay --control")
+        summary, _ = drive(spec, ends, out, attach, progress_label=None if args.quiet else "host replay --control")
     finally:
         ends.close()
     logged_summary = load_yaml(run_dir / "summary.json") if (run_dir / "summary.json").is_file() else {}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import re
 import socket
+import subprocess
+import sys
 import time
 import urllib.request
 
@@ -172,3 +174,29 @@ def test_bad_view_spec_is_a_one_line_error(host_cli):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "[HOST:]PORT" in lines[0], r.stderr
+
+
+def test_a_replay_can_be_watched(tmp_path):
+    """host replay --control --view: the recorded frames, annotated, at real time."""
+    from view_helpers import start_with_view
+
+    run = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--duration", "3", "--record",
+                        "--log", str(run), "-q"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    view = start_with_view(["replay", str(run), "--control", "-q", "--out", str(tmp_path / "replay")])
+    try:
+        state = _state_when(view.url, lambda s: s.get("frames", 0) >= 10)
+        assert state is not None, "the replay's view never showed 10 frames"
+        assert state["camera"] and "replay of run" in state["run"]["scenario"]
+        frame = cv2.imdecode(np.frombuffer(_get(view.url + "snapshot.jpg"), np.uint8), cv2.IMREAD_COLOR)
+        assert frame is not None and frame.shape == (480, 640, 3)
+    finally:
+        status, out = view.stop()
+    assert status == 0
+    assert json.loads(out.strip().splitlines()[-1])["frames_replayed"] > 80
+
+
+def test_view_on_a_replay_needs_control(host_cli, tmp_path):
+    r = host_cli("replay", str(tmp_path), "--view", "0")
+    assert r.returncode == 2 and "add --control" in r.stderr and len(r.stderr.strip().splitlines()) == 1
