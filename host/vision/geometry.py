@@ -62,6 +62,12 @@ def read_versioned(path: Path, what: str, fix: str, file_format: str, max_versio
     return data
 
 
+def write_commented_yaml(path: Path, header: str, data: dict[str, Any]) -> None:
+    """``data`` as YAML under ``# header`` lines: the writing side of :func:`read_versioned`."""
+    comment = "".join(f"# {line}\n" for line in header.splitlines())
+    Path(path).write_text(comment + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+
+
 def _matrix(data: dict[str, Any], key: str, rows: int, cols: int, path: Path) -> np.ndarray:
     """A ROS-style matrix entry ``{rows, cols, data}`` (or a plain nested/flat list)."""
     entry = data.get(key)
@@ -139,11 +145,8 @@ class CameraIntrinsics:
         }
 
     def save(self, path: Path, comment: str | None = None) -> None:
-        text = yaml.safe_dump(self.to_ros_dict(), sort_keys=False, default_flow_style=None)
-        header = "# ROS camera_info (camera_calibration_parsers format), written by 'host calibrate intrinsics'\n"
-        if comment:
-            header += "".join(f"# {line}\n" for line in comment.splitlines())
-        Path(path).write_text(header + text)
+        header = "ROS camera_info (camera_calibration_parsers format), written by 'host calibrate intrinsics'"
+        write_commented_yaml(path, header + (f"\n{comment}" if comment else ""), self.to_ros_dict())
 
     @staticmethod
     def load(path: Path) -> "CameraIntrinsics":
@@ -235,8 +238,7 @@ class FloorPose:
         return out
 
     def save(self, path: Path) -> None:
-        header = "# Floor pose, written by 'host calibrate floor' (docs/calibration.md)\n"
-        Path(path).write_text(header + yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
+        write_commented_yaml(path, "Floor pose, written by 'host calibrate floor' (docs/calibration.md)", self.to_dict())
 
     @staticmethod
     def load(path: Path) -> "FloorPose":

@@ -21,9 +21,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
 
-from host.vision.geometry import CalibrationFileError, read_versioned
+from host.vision.geometry import CalibrationFileError, read_versioned, write_commented_yaml
 
 MARKER_FORMAT = "markers"
 MARKER_VERSION = 1
@@ -140,8 +139,8 @@ class MarkerSet:
         return {"format": MARKER_FORMAT, "version": MARKER_VERSION, "robots": robots}
 
     def save(self, path: Path) -> None:
-        header = "# Marker geometry and colour bounds (docs/calibration.md); HSV is OpenCV's (H 0..179)\n"
-        Path(path).write_text(header + yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
+        write_commented_yaml(path, "Marker geometry and colour bounds (docs/calibration.md); HSV is OpenCV's (H 0..179)",
+                             self.to_dict())
 
     @staticmethod
     def load(path: Path) -> "MarkerSet":
