@@ -7,6 +7,7 @@ Profiles, gains and scenarios ship as package data under ``host/data/``; a name
 from __future__ import annotations
 
 import dataclasses
+import re
 import typing
 from importlib import resources
 from pathlib import Path
@@ -19,6 +20,26 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A configuration file is missing or malformed; the message names the file and the fix."""
+
+
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e-3`` and ``1e300`` as numbers (YAML 1.1 wants ``1.0e-3``
+    and PyYAML gives the string '1e-3', which a user never means)."""
+
+
+YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                |[-+]?\.(?:inf|Inf|INF)
+                |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def parse_yaml(text: str) -> Any:
+    """YAML text with :class:`YamlLoader` (the project's one way to read YAML)."""
+    return yaml.load(text, Loader=YamlLoader)  # noqa: S506 (a SafeLoader subclass)
 
 
 def data_dir(kind: str) -> Path:
@@ -60,7 +81,7 @@ def load_yaml(path: Path, what: str = "", fix: str = "",
     if not path.is_file():
         raise error(f"{name} not found{hint}")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = parse_yaml(path.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         where = getattr(exc, "problem_mark", None)
         at = f" at line {where.line + 1}" if where is not None else ""
@@ -68,6 +89,21 @@ def load_yaml(path: Path, what: str = "", fix: str = "",
     if not isinstance(data, dict):
         raise error(f"{name} is not a YAML mapping of keys to values{hint}")
     return data
+
+
+def load_checked(kind: str, name_or_path: str | Path, what: str = "", fix: str = "",
+                 error: type[ConfigError] = ConfigError) -> tuple[Path, dict[str, Any]]:
+    """(path, mapping) of a user file checked against its schema (:mod:`host.schema`).
+
+    ``kind`` is a schema name (``scenario``, ``robot``, ``gains``, ``motor``, ``camera``,
+    ``floor``, ``markers``, ``recording``); shipped names are resolved for the first three."""
+    from host.schema import validate
+
+    folders = {"scenario": "scenarios", "robot": "robots", "gains": "gains"}
+    path = resolve(folders[kind], name_or_path) if kind in folders else Path(name_or_path)
+    data = load_yaml(path, what, fix, error)
+    validate(kind, data, str(path), error)
+    return path, data
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], where: str) -> T:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.config import ConfigError, from_mapping, load_yaml, resolve
+from host.config import ConfigError, from_mapping, load_checked
 
 
 @dataclass(frozen=True)
@@ -100,24 +100,24 @@ class RobotProfile:
 
 
 def load_profile(name_or_path: str) -> RobotProfile:
-    path = resolve("robots", name_or_path)
-    return from_mapping(RobotProfile, load_yaml(path), str(path))
+    path, data = load_checked("robot", name_or_path)
+    return from_mapping(RobotProfile, data, str(path))
 
 
 def load_motor_fit(path: str, actuator: Actuator) -> Actuator:
     """``actuator`` with its motor replaced by a fitted one (``host calibrate motor -o FILE``)."""
-    from pathlib import Path
+    import dataclasses
 
-    data = load_yaml(Path(path))
+    from host.config import load_yaml
+
+    data = load_yaml(path, "motor", "make one with 'host calibrate motor'")
     if data.get("kind") != "motor_fit" or data.get("format_version") != 1:
         raise ConfigError(f"'{path}' is not a motor file (kind motor_fit, format_version 1): "
                           "make one with 'host calibrate motor'")
+    _, data = load_checked("motor", path)
     if actuator.kind != "dc_motor":
         raise ConfigError(f"'{path}' is for a DC-motor robot, but this robot's actuator is '{actuator.kind}'")
-    motor = from_mapping(DcMotor, data.get("motor", {}), f"{path}: motor")
-    import dataclasses
-
-    return dataclasses.replace(actuator, motor=motor)
+    return dataclasses.replace(actuator, motor=from_mapping(DcMotor, data["motor"], f"{path}: motor"))
 
 
 # ---------------------------------------------------------------- kinematics

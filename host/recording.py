@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 import yaml
 
+from host.config import parse_yaml
 from host.interfaces import Clock, Frame, PoseMeasurement
 
 log = logging.getLogger(__name__)
@@ -286,12 +287,15 @@ def open_recording(path: str | Path) -> Recording:
                 else "give a run folder made with 'host run --record', or its recording/ folder")
         raise RecordingError(f"'{path}' holds no recording ({hint})")
     try:
-        meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        meta = parse_yaml(meta_path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise RecordingError(f"'{meta_path}' is not valid YAML ({str(exc).splitlines()[0]}): "
                              "the recording's description is damaged") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise RecordingError(f"'{meta_path}' is not a recording description (format {FORMAT})")
+    from host.schema import validate
+
+    validate("recording", meta, str(meta_path), RecordingError)  # types and ranges of the known keys
     if int(meta.get("version", 0)) > VERSION:
         raise RecordingError(f"'{meta_path}' is recording format v{meta.get('version')}; this host reads up to "
                              f"v{VERSION}: update the host")

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from host.config import from_mapping, load_yaml, resolve
+from host.config import from_mapping, load_checked
 from host.trajectory import TrajectoryConfig
 
 
@@ -48,5 +48,5 @@ class Scenario:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    path = resolve("scenarios", name_or_path)
-    return from_mapping(Scenario, load_yaml(path), str(path))
+    path, data = load_checked("scenario", name_or_path)
+    return from_mapping(Scenario, data, str(path))

@@ -299,8 +299,8 @@ def test_doctor_calibration_from_the_shipped_data_is_ok(calibration_dir):
 
 @pytest.mark.parametrize("text, words", [
     ("image_width: [640\n", "not valid YAML"),
-    ("image_width: 640\nimage_height: 480\n", "has no 'camera_matrix'"),
-    ("camera_name: x\n", "image_width/image_height"),
+    ("image_width: 640\nimage_height: 480\n", "missing key 'camera_matrix'"),
+    ("camera_name: x\n", "missing key 'image_width'"),
 ])
 def test_doctor_corrupted_camera_yaml_fails_naming_the_file(calibration_dir, text, words):
     (calibration_dir / "camera.yaml").write_text(text)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from host.config import ConfigError, from_mapping, load_yaml, resolve
+from host.config import ConfigError, from_mapping, load_checked
 from host.control.base import ControlInput, ControlOutput, Controller
 from host.control.kinematic import KinematicController, KinematicGains
 from host.control.tde import LiteralController, TdeGains, TdeOutputController
@@ -23,8 +23,8 @@ class GainSet:
 
 
 def load_gains(name_or_path: str) -> GainSet:
-    path = resolve("gains", name_or_path)
-    return from_mapping(GainSet, load_yaml(path), str(path))
+    path, data = load_checked("gains", name_or_path)
+    return from_mapping(GainSet, data, str(path))
 
 
 def make_controller(name: str, geometry: RobotGeometry, gains: GainSet, period_s: float) -> Controller:

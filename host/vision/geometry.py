@@ -153,6 +153,9 @@ class CameraIntrinsics:
         path = Path(path)
         fix = "run 'host calibrate intrinsics' (docs/calibration.md) or pass the right --calibration"
         data = _read_yaml(path, "camera calibration", fix)
+        from host.schema import validate
+
+        validate("camera", data, str(path), CalibrationFileError)  # types, ranges, finite numbers
         try:
             width, height = int(data["image_width"]), int(data["image_height"])
         except (KeyError, TypeError, ValueError):
@@ -245,6 +248,9 @@ class FloorPose:
         path = Path(path)
         fix = "run 'host calibrate floor' (docs/calibration.md)"
         data = read_versioned(path, "floor pose", fix, FLOOR_FORMAT, FLOOR_VERSION)
+        from host.schema import validate
+
+        validate("floor", data, str(path), CalibrationFileError)
         try:
             rvec = np.asarray(data["rvec"], dtype=float).reshape(3)
             tvec = np.asarray(data["tvec_m"], dtype=float).reshape(3)

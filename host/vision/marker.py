@@ -147,6 +147,9 @@ class MarkerSet:
         path = Path(path)
         fix = "see docs/calibration.md for the marker file, 'host calibrate colour' writes the bounds"
         data = read_versioned(path, "marker", fix, MARKER_FORMAT, MARKER_VERSION)
+        from host.schema import validate
+
+        validate("markers", data, str(path), CalibrationFileError)
         try:
             return MarkerSet.from_dict(data)
         except (KeyError, TypeError, ValueError) as exc:

@@ -77,7 +77,7 @@ def test_looking_down_keeps_image_axes_on_table_axes(bench_model):
         (None, "not found"),
         ("image_width: [unclosed", "not valid YAML"),
         ("- just\n- a list\n", "not a YAML mapping"),
-        ("image_width: 640\n", "image_width/image_height"),
+        ("image_width: 640\n", "missing key 'image_height'"),
         ("image_width: 640\nimage_height: 480\ncamera_matrix: {data: [1, 2, 3]}\n", "camera_matrix"),
     ],
 )
