@@ -53,6 +53,7 @@ class RunLog:
             yaml.safe_dump(_plain(config), fh, sort_keys=False)
         self._fh = open(self.folder / "steps.csv", "w", newline="", encoding="utf-8")
         self._fh.write(",".join(STEP_COLUMNS) + "\n")
+        self._fh.flush()  # a run killed in its first moments still leaves a readable header
         # one %-format per row: 4x faster than csv.writer on floats (bench control measures it)
         self._row_format = ",".join(["%.9g"] * len(STEP_COLUMNS)) + "\n"
         self.rows = 0
@@ -76,8 +77,9 @@ class RunLog:
             self._fh.flush()
 
     def close(self, summary: Mapping[str, Any]) -> None:
-        self._fh.flush()
-        self._fh.close()
+        if not self._fh.closed:  # a failed run is closed again with its error
+            self._fh.flush()
+            self._fh.close()
         with open(self.folder / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(_plain(summary), fh, indent=2)
             fh.write("\n")

@@ -1,4 +1,6 @@
-"""The ``host`` command. Each subcommand lives in its own module of this package.
+"""Drive a small two-wheel robot around a path with a camera watching it, or simulate it.
+
+The ``host`` command. Each subcommand lives in its own module of this package.
 
 A subcommand module defines ``add_parser(subparsers) -> argparse.ArgumentParser``
 and ``run(args) -> int``. Modules are imported lazily, so ``host track`` does not pay
@@ -6,7 +8,8 @@ for the simulator and ``host run`` on the bench never imports the calibration to
 
 Errors a user can fix are raised as :class:`CliError` (or any ``ValueError``/``OSError``
 subclass the runtime raises with a one-line message) and printed as one line on stderr,
-exit status 2, no traceback.
+exit status 2, no traceback. Anything else is a bug: one line, exit status 1 (the traceback
+with -vv). The statuses are :class:`host.cli.exit_codes.ExitCode`.
 """
 
 from __future__ import annotations
@@ -14,8 +17,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import math
+import os
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
+
+from host.cli.exit_codes import ExitCode
 
 # subcommand -> module (relative to this package)
 SUBCOMMANDS: dict[str, str] = {
@@ -34,6 +41,54 @@ class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+USAGE_EPILOG = """\
+first steps:
+  host run --sim --view 8080          watch a simulated run in the browser, then read the report
+  host report runs/<folder>           the report of a run (picture and page)
+  host ports                          find the robot's USB port
+  host doctor --camera 0 --port /dev/ttyUSB0 --calibration DIR
+                                      check the camera, the robot and the calibration before a run
+  host run --camera 0 --port /dev/ttyUSB0 --calibration DIR
+                                      drive the real robot (it asks before the motors move)
+
+exit status: 0 done, 1 internal error (a bug: report it), 2 bad usage or input (one line says
+which), 3 the run ended on a safety stop, 4 a benchmark missed its goals.
+'host COMMAND --help' explains each command; README.md and docs/ the rest."""
+
+
+def number(low: float | None = None, high: float | None = None, *, integer: bool = False,
+           low_open: bool = False, unit: str = "") -> Callable[[str], float]:
+    """An argparse ``type`` for a finite number in ``[low, high]`` (``low_open``: above ``low``).
+
+    ``nan``, ``inf`` and out-of-range values are usage errors (one line, exit 2), never a
+    silent substitute or a run without end."""
+    def parse(text: str) -> float:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not {'an integer' if integer else 'a number'}") from None
+        u = f" {unit}" if unit else ""
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"'{text}' is not a finite number")
+        if low is not None and (value <= low if low_open else value < low):
+            raise argparse.ArgumentTypeError(f"{text}{u}: must be {'above' if low_open else 'at least'} {low:g}{u}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{text}{u}: must be at most {high:g}{u}")
+        return value
+
+    parse.__name__ = "integer" if integer else "number"  # argparse names the type in its message
+    return parse
+
+
+def positive(high: float, unit: str = "") -> Callable[[str], float]:
+    """A finite number above 0 and at most ``high``."""
+    return number(0.0, high, low_open=True, unit=unit)
+
+
+def count(low: int = 1, high: int = 1_000_000) -> Callable[[str], float]:
+    return number(low, high, integer=True)
+
+
 def print_summary(summary: dict, as_json: bool) -> None:
     """A command's result: ``key: value`` lines, or (``--json``) one JSON line, last on stdout."""
     import json
@@ -43,7 +98,37 @@ def print_summary(summary: dict, as_json: bool) -> None:
         return
     width = max((len(k) for k in summary), default=0)
     for key, value in summary.items():
-        print(f"{key:>{width}}: {value}")
+        print(f"{key:>{width}}: {plain_value(key, value)}")
+
+
+_UNITS = (("_m_s", "m/s"), ("_nm_per_s", "N·m/s"), ("_per_s", "/s"), ("_ms", "ms"), ("_us", "µs"),
+          ("_mm", "mm"), ("_px", "px"), ("_rad", "rad"), ("_deg", "°"), ("_nm", "N·m"), ("_m", "m"),
+          ("_s", "s"), ("_v", "V"), ("_hz", "Hz"), ("_fps", "fps"), ("_ohm", "Ω"))
+
+
+def plain_value(key: str, value: object) -> str:
+    """A summary value for people: 4 significant digits, with the unit its key names."""
+    def num(v: object) -> str:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return str(v)
+        if isinstance(v, int):
+            return str(v)
+        return "nan" if math.isnan(v) else f"{v:.4g}"
+
+    if isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(num(v) for v in value) + "]"
+    elif isinstance(value, dict):
+        text = ", ".join(f"{k} {num(v)}" for k, v in value.items()) if value else "-"
+        return text
+    else:
+        text = num(value)
+    if isinstance(value, (int, float, list, tuple)) and not isinstance(value, bool):
+        unit = next((u for suffix, u in _UNITS if key.endswith(suffix)), "")
+        if key.endswith("_fraction"):
+            return f"{text}" if isinstance(value, (list, tuple)) else f"{100 * float(value):.3g} %"
+        if unit:
+            return f"{text} {unit}"
+    return text
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -54,7 +139,9 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="host", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="host", description=__doc__.splitlines()[0], epilog=USAGE_EPILOG,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"host {_version()}")
     _add_output_options(parser, 0, False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
@@ -67,6 +154,15 @@ def build_parser() -> argparse.ArgumentParser:
             _add_output_options(each, argparse.SUPPRESS, argparse.SUPPRESS, suffix="_after")
         p.set_defaults(_run=mod.run)
     return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("tde-robot-host")
+    except PackageNotFoundError:  # run from a source tree without installing
+        return "unknown (not installed)"
 
 
 def _with_nested(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
@@ -92,6 +188,25 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def _quiet_opencv(verbose: int) -> None:
+    """OpenCV's own WARN lines (a camera backend probing, a codec) only with -v."""
+    level = "INFO" if verbose >= 2 else ("WARNING" if verbose >= 1 else "ERROR")
+    os.environ.setdefault("OPENCV_LOG_LEVEL", level)  # read when cv2 is first imported
+    os.environ.setdefault("OPENCV_VIDEOIO_DEBUG", "0")
+    if "cv2" in sys.modules:  # already imported: set it directly
+        try:
+            sys.modules["cv2"].setLogLevel({"ERROR": 2, "WARNING": 3, "INFO": 4}[level])
+        except AttributeError:
+            pass
+
+
+def one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    if isinstance(exc, KeyError) and exc.args:
+        text = f"missing or unknown key {exc.args[0]!r}"
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     level = logging.ERROR if args.quiet else logging.WARNING - 10 * min(args.verbose, 2)
@@ -100,15 +215,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    _quiet_opencv(0 if args.quiet else args.verbose)
     try:
         return int(args._run(args) or 0)
     except (CliError, ValueError, OSError, KeyError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"host {args.command}: error: {msg}", file=sys.stderr)
-        return 2
+        print(f"host {args.command}: error: {one_line(exc)}", file=sys.stderr)
+        return ExitCode.USAGE
     except KeyboardInterrupt:
         print(f"host {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - a bug: say so in one line, the traceback with -vv
+        if args.verbose >= 2:
+            import traceback
+
+            traceback.print_exc()
+        print(f"host {args.command}: internal error: {type(exc).__name__}: {one_line(exc)} "
+              "(a bug: -vv shows the traceback)", file=sys.stderr)
+        return ExitCode.INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

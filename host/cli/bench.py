@@ -19,7 +19,7 @@ TARGETS = {
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("bench", help="benchmarks (ratios against references, medians)")
+    p = sub.add_parser("bench", help="measure speed and accuracy against references (benchmarks)")
     targets = p.add_subparsers(dest="target", metavar="TARGET")
     targets.required = True
     for name, help_text in TARGETS.items():
@@ -37,10 +37,39 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from host.cli import CliError
+    from host.cli.exit_codes import ExitCode
 
     if args._bench is None:
         raise CliError(f"benchmark '{args.target}' is not available in this version")
     from host.cli import print_summary
 
-    print_summary(args._bench(args), args.json)
-    return 0
+    result = check_goals(args._bench(args))
+    print_summary(result, args.json)
+    return ExitCode.OK if result["goals_met"] else ExitCode.GOALS_MISSED
+
+
+_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b,
+        ">": lambda a, b: a > b, "==": lambda a, b: a == b}
+
+
+def check_goals(result: dict) -> dict:
+    """``result`` with ``goals_met`` and ``goals_missed`` from its ``goals`` ({key: ">= 20"}).
+
+    Every bench returns ``goals``; a key it could not measure (None, NaN, absent) is a miss,
+    never a pass. A bench that already judged itself (``goals_met`` given) keeps its verdict,
+    and its ``goals_missed`` if it lists them. ``host bench`` exits 4 when a goal is missed."""
+    import math
+
+    goals = result.get("goals") or {}
+    missed: list[str] = list(result.get("goals_missed") or [])
+    for key, rule in goals.items():
+        op, _, bound = str(rule).strip().partition(" ")
+        value = result.get(key)
+        if op not in _OPS:
+            raise ValueError(f"bench goal '{key}: {rule}' is not 'OP NUMBER' (OP one of {', '.join(_OPS)})")
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+              and _OPS[op](value, float(bound)))
+        if not ok:
+            missed.append(f"{key} = {value} (goal {rule})")
+    met = bool(result.get("goals_met", True)) and not missed if "goals_met" in result else not missed
+    return {**result, "goals_met": met, "goals_missed": missed}

@@ -14,10 +14,12 @@ import time
 
 import numpy as np
 
+from host.cli import count, positive
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--repeats", type=int, default=7, help="batches per timing (median taken)")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds for the real-time factor")
+    p.add_argument("--repeats", type=count(1, 1000), default=7, help="batches per timing (median taken)")
+    p.add_argument("--duration", type=positive(86400.0, "s"), default=20.0, help="simulated seconds for the real-time factor")
 
 
 def _median_us(fn, calls: int, repeats: int) -> float:

@@ -26,6 +26,7 @@ from host.clock import VirtualClock, WallClock
 from host.interfaces import WheelDuty
 from host.link import LinkConfig, ProtocolLink, open_link
 from host.link import protocol as P
+from host.cli import count, positive
 
 log = logging.getLogger(__name__)
 REPO = Path(__file__).resolve().parents[2]
@@ -35,9 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", help="bench a real board or bridge at this port/URL instead of simavr")
     p.add_argument("--elf", default=str(REPO / "firmware/build/uno/firmware.elf"),
                    help="firmware to run in simavr (default: the Uno L298N build)")
-    p.add_argument("--seconds", type=float, default=2.0, help="length of the throughput run (default 2 s)")
-    p.add_argument("--pings", type=int, default=200, help="round trips to time (default 200)")
-    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--seconds", type=positive(3600.0, "s"), default=2.0, help="length of the throughput run (default 2 s)")
+    p.add_argument("--pings", type=count(1, 1_000_000), default=200, help="round trips to time (default 200)")
+    p.add_argument("--baud", type=count(300, 4_000_000), default=115200)
 
 
 def _wire_limit(baud: int, frame_bytes: int) -> tuple[float, float]:
@@ -148,4 +149,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "baud_actual": round(baud_actual),
         "rtt_ms_mean": round(statistics.fmean(rtts), 3) if rtts else None,
         "target": target,
+        # docs/bench.md: no command lost; a command reaches the compare register within 2000 cycles
+        "goals": {"lost": "<= 0", **({"cmd_to_pwm_cycles_max": "<= 2000"} if args.port is None else {})},
     }

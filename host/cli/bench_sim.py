@@ -14,11 +14,13 @@ import subprocess
 import sys
 import tempfile
 
+from host.cli import count, positive
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
+    p.add_argument("--duration", type=positive(86400.0, "s"), default=30.0, help="simulated seconds (default 30)")
     p.add_argument("--firmware", default=None, help="pass --firmware to host run (model or avr)")
-    p.add_argument("--repeats", type=int, default=3, help="runs; medians are reported (the machine is noisy)")
+    p.add_argument("--repeats", type=count(1, 1000), default=3, help="runs; medians are reported (the machine is noisy)")
 
 
 def _one_run(args: argparse.Namespace) -> dict:

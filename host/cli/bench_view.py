@@ -22,10 +22,12 @@ import time
 import urllib.request
 from dataclasses import dataclass
 
+from host.cli import count, positive
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
-    p.add_argument("--repeats", type=int, default=3, help="runs of each kind, alternating; medians are reported")
+    p.add_argument("--duration", type=positive(86400.0, "s"), default=60.0, help="simulated seconds per run (default 60)")
+    p.add_argument("--repeats", type=count(1, 1000), default=3, help="runs of each kind, alternating; medians are reported")
 
 
 @dataclass

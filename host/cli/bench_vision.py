@@ -23,13 +23,15 @@ from typing import Any
 
 import numpy as np
 
+from host.cli import count
+
 CHUNK = 30  # frames rendered ahead of the timed passes (bounded memory)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", type=int, default=300, help="frames per scene (default 300)")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: per-core comparison)")
+    parser.add_argument("--frames", type=count(1, 1_000_000), default=300, help="frames per scene (default 300)")
+    parser.add_argument("--seed", type=count(0, 2**32 - 1), default=1)
+    parser.add_argument("--threads", type=count(1, 256), default=1, help="OpenCV threads (default 1: per-core comparison)")
     parser.add_argument("--no-720p", action="store_true", help="skip the 1280x720 figures")
 
 
@@ -187,14 +189,11 @@ def run(args: argparse.Namespace) -> dict:
                 "frames": n,
                 "opencv_threads": max(1, int(args.threads)),
                 "opencv": cv2.__version__,
-                "goals_met": bool(
-                    out["track_speedup"] >= 10
-                    and out["acquire_speedup"] >= 5
-                    and out["rms_px"] <= 0.25
-                    and out["heading_rms_deg"] <= 0.5
-                    and out["rms_px"] <= out["reference_rms_px"]
-                    and out["render_fps"] >= 500
-                ),
+                # judged by host bench (check_goals): goals_met, goals_missed, exit 4 on a miss
+                "goals": {"track_speedup": ">= 10", "acquire_speedup": ">= 5", "rms_px": "<= 0.25",
+                          "heading_rms_deg": "<= 0.5", "render_fps": ">= 500"},
+                "goals_missed": [] if out["rms_px"] <= out["reference_rms_px"] else
+                [f"rms_px = {out['rms_px']} (goal <= reference_rms_px = {out['reference_rms_px']})"],
             }
         )
         return out

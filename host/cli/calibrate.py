@@ -12,23 +12,25 @@ import json
 import math
 from pathlib import Path
 
+from host.cli import count, number, positive
+
 
 def _add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line (last line of stdout)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("calibrate", help="camera intrinsics, floor pose and marker colours (docs/calibration.md)")
+    p = sub.add_parser("calibrate", help="make the calibration files: camera lens, floor, marker colours, motor")
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
 
     i = kinds.add_parser("intrinsics", help="camera matrix and distortion from checkerboard views")
     i.add_argument("images", nargs="*", metavar="IMAGES", help="board images (globs are expanded)")
     i.add_argument("--board", required=True, metavar="COLSxROWS", help="INNER corners, e.g. 9x6 for a 10x7-square board")
-    i.add_argument("--square", required=True, type=float, metavar="METRES", help="square size in metres")
+    i.add_argument("--square", required=True, type=positive(10.0, "m"), metavar="METRES", help="square size in metres")
     i.add_argument("-o", "--output", default="camera.yaml", help="ROS camera_info YAML to write (default camera.yaml)")
     i.add_argument("--camera", metavar="SPEC", help="collect views live from this camera instead of IMAGES")
-    i.add_argument("--views", type=int, default=15, help="views to collect with --camera (default 15)")
+    i.add_argument("--views", type=count(3, 1000), default=15, help="views to collect with --camera (default 15)")
     i.add_argument("--save-views", metavar="DIR", help="with --camera: also save the collected views here")
     _add_json(i)
 
@@ -36,9 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the board flat on the table")
     f.add_argument("--calibration", required=True, metavar="CAMERA_YAML", help="intrinsics from 'host calibrate intrinsics'")
     f.add_argument("--board", metavar="COLSxROWS", help="inner corners of the board on the floor")
-    f.add_argument("--square", type=float, metavar="METRES", help="square size in metres")
+    f.add_argument("--square", type=positive(10.0, "m"), metavar="METRES", help="square size in metres")
     f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
-    f.add_argument("--board-thickness", type=float, default=0.0, metavar="METRES", help="board thickness (default 0)")
+    f.add_argument("--board-thickness", type=number(0.0, 1.0, unit="m"), default=0.0, metavar="METRES", help="board thickness (default 0)")
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
     f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
     f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")

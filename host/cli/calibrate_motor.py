@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 
+from host.cli import count
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", action="store_true", help="run the step tests on the simulated robot")
@@ -24,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--feedback", choices=("vision", "state"), default="vision", help="sim: poses from the camera or the plant")
     p.add_argument("--duties", help="comma-separated duties to step through (default 0.45..1.0)")
     p.add_argument("-o", "--output", default="motor.yaml", help="motor file to write (default motor.yaml)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=count(0, 2**32 - 1), default=0)
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
 
 

@@ -19,18 +19,19 @@ import argparse
 import json
 
 from host.cli.doctor_checks import FAIL, Finding
+from host.cli import positive
 
 NEXT_STEP = ("pass what to check: --camera SPEC (device index, video file, image folder or URL), "
              "--port PORT (host ports lists them), --calibration DIR")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("doctor", help="check camera, serial port/firmware and calibration before a run")
+    p = sub.add_parser("doctor", help="check the camera, the robot's link and the calibration before a run")
     p.add_argument("--camera", metavar="SPEC", help="device index, video file, image folder or stream URL")
     p.add_argument("--port", metavar="PORT", help="serial device or pyserial URL (socket://HOST:PORT)")
     p.add_argument("--calibration", metavar="DIR", help="folder with camera.yaml, floor.yaml, markers.yaml "
                                                          "[, motor.yaml, capture.yaml]")
-    p.add_argument("--seconds", type=float, default=1.5, metavar="S",
+    p.add_argument("--seconds", type=positive(600.0, "s"), default=1.5, metavar="S",
                    help="how long to read the camera to measure its frame rate (default 1.5)")
     p.add_argument("--json", action="store_true",
                    help="print the findings as one JSON line (list of {check, status, message, fix})")

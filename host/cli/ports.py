@@ -4,7 +4,7 @@
     host ports --probe         # ... and the robot firmware's banner on each (opening resets an Arduino)
     host ports --all --json    # built-in UARTs (ttyS*) too; one JSON line, last on stdout
 
-Exit status 0 (also when there are no ports), 2 for usage errors.
+Exit status 0 when it lists a port, 1 when it finds none, 2 for usage errors.
 """
 
 from __future__ import annotations
@@ -13,16 +13,18 @@ import argparse
 import json
 from dataclasses import asdict
 
+from host.cli import positive
+
 NO_PORTS_HINT = ("plug in the robot's USB cable (a charge-only cable carries no data; 'dmesg | tail' shows "
                  "whether the adapter was seen); to open the port you also need the 'dialout' group "
                  "(sudo usermod -aG dialout $USER, then log out and in)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("ports", help="list the serial ports and what is on them (before a bench run)")
+    p = sub.add_parser("ports", help="find the robot's USB serial port")
     p.add_argument("--probe", action="store_true",
                    help="open each port and ask for the firmware's banner (resets most Arduinos; they boot disarmed)")
-    p.add_argument("--timeout", type=float, default=2.5, metavar="S",
+    p.add_argument("--timeout", type=positive(60.0, "s"), default=2.5, metavar="S",
                    help="seconds to wait for a banner per port with --probe (default 2.5: covers the bootloader)")
     p.add_argument("--all", action="store_true", help="include built-in serial ports without a USB id (ttyS*)")
     p.add_argument("--json", action="store_true", help="print the ports as one JSON line, last on stdout")
@@ -30,11 +32,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from host.cli import CliError
     from host.cli.serial_ports import NOT_FLASHED, list_serial_ports, probe_banner
 
-    if args.timeout <= 0:
-        raise CliError("--timeout must be positive")
     ports = list_serial_ports()
     builtin = [p for p in ports if not p.is_usb]
     shown = ports if args.all else [p for p in ports if p.is_usb]
@@ -60,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
             f" ({len(builtin)} built-in port{'s' if len(builtin) > 1 else ''} without a USB id not shown: "
             f"{', '.join(p.device for p in builtin)}; --all lists them)")
         print(f"no {what} found{ignored}: {NO_PORTS_HINT}")
-    return 0
+    return 0 if shown else 1  # a script can tell "no robot plugged in" from a listing
 
 
 def _print_port(row: dict) -> None:

@@ -11,17 +11,20 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from host.cli import CliError
+from host.cli import CliError, count, number, positive
+from host.cli.exit_codes import ExitCode, for_stop_reason
+from host.schema import MAX_DURATION_S, MAX_PERIOD_S, MIN_PERIOD_S
 
 log = logging.getLogger(__name__)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("run", help="run the closed loop (bench or --sim)")
+    p = sub.add_parser("run", help="drive the robot along a path: the real one (--camera, --port) or --sim")
     where = p.add_argument_group("where")
     where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
     where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
@@ -31,10 +34,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
     p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
     p.add_argument("--motor", help="fitted motor file for torque→PWM (host calibrate motor); default: the profile's")
-    p.add_argument("--duration", type=float, help="seconds to run (default: the scenario's)")
-    p.add_argument("--period", type=float, help="control period in seconds (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
-    p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
+    p.add_argument("--duration", type=positive(MAX_DURATION_S, "s"), metavar="S",
+                   help="seconds to run (default: the scenario's)")
+    p.add_argument("--period", type=number(MIN_PERIOD_S, MAX_PERIOD_S, unit="s"), metavar="S",
+                   help="control period in seconds (default: the scenario's)")
+    p.add_argument("--seed", type=count(0, 2**32 - 1), default=0, help="sim random seed (default 0)")
+    p.add_argument("--log", metavar="DIR", help="run folder to create (default: runs/<time>-<scenario>-<controller>)")
+    p.add_argument("--force", action="store_true", help="replace the run already in --log DIR")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm (and re-arm) without asking (bench)")
     p.add_argument("--calibration", default=".", metavar="DIR",
@@ -46,7 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
-    p.add_argument("--speed", type=float, metavar="FACTOR",
+    p.add_argument("--speed", type=number(0.0, 1000.0), metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
 
@@ -176,20 +182,17 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     from host.control import load_gains, make_controller
     from host.model import load_motor_fit, load_profile
     from host.scenario import load_scenario
-    from host.trajectory import scaled_to_arena
+    from host.schema import check_run
 
     scenario = load_scenario(args.scenario)
     controller_name = args.controller or scenario.controller
-    period = args.period or scenario.control_period_s
-    duration = args.duration or scenario.duration_s
-    if duration <= 0 or period <= 0:
-        raise CliError("--duration and --period must be positive")
+    # an option given is used as given (its type checked the range): never a silent substitute
+    period = args.period if args.period is not None else scenario.control_period_s
+    duration = args.duration if args.duration is not None else scenario.duration_s
     profile = load_profile(scenario.robot)
     gains = load_gains(args.gains or scenario.gains)
-    traj_cfg = scenario.trajectory
-    if scenario.arena is not None:
-        traj_cfg = scaled_to_arena(traj_cfg, scenario.arena.width_m, scenario.arena.height_m,
-                                   scenario.arena.margin_m + 0.05)
+    check_run(scenario, profile, period, duration, str(args.scenario))  # rules between the files
+    traj_cfg = scenario.trajectory  # the schema checked it fits the arena: never shrunk silently
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name
     # the host's drive model: the fitted file if given (the plant keeps the profile's truth)
     host_actuator = load_motor_fit(args.motor, profile.actuator) if args.motor else profile.actuator
@@ -198,10 +201,29 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
                    host_actuator, args.seed, args.motor or "profile")
 
 
+def check_run_folder(folder: Path, force: bool) -> None:
+    """``--log DIR`` creates a run folder: a run already there is kept unless ``--force``
+    (which clears it, recording and replays included, so no old file sits beside the new log)."""
+    import shutil
+
+    if folder.exists() and not folder.is_dir():
+        raise CliError(f"--log {folder} is a file: give a folder name")
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return
+    is_run = any((folder / name).exists() for name in ("steps.csv", "summary.json", "config.yaml"))
+    if not is_run:
+        raise CliError(f"--log {folder} is a folder with other files in it: give a new folder name")
+    if not force:
+        raise CliError(f"--log {folder} holds a run already: give another name, or --force to replace it")
+    shutil.rmtree(folder)
+
+
 def _run(args: argparse.Namespace) -> int:
     from host.cli.compose import compose_bench, compose_sim  # sim is imported only inside compose_sim
 
     spec = resolve_spec(args)
+    if args.log:
+        check_run_folder(Path(args.log), args.force)
     if args.record and spec.feedback != "vision":
         raise CliError("--record saves camera frames: state feedback has none (add --feedback vision)")
     if args.view:
@@ -210,8 +232,6 @@ def _run(args: argparse.Namespace) -> int:
         check_view_address(args.view)  # before the robot is armed
     if args.sim:
         speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
-        if speed < 0:
-            raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
@@ -226,24 +246,46 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         ends.close()  # STOP to the firmware, cameras released, whatever happened above
     _print_summary(args, summary, folder)
-    return 0
+    status = for_stop_reason(str(summary.get("stop_reason", "")))
+    if status == ExitCode.SAFETY_STOP and not args.json:
+        print(f"stopped for safety ({summary.get('stop_reason')}): exit status {int(status)}")
+    return status
 
 
 def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label: str | None = None):  # noqa: ANN001
     """Run the loop of ``spec`` on composed ``ends``; returns (summary, run folder).
 
     ``attach(loop, folder)`` hooks observers on (recorder, live view) and returns their closers."""
+    from host.runlog import RunLog, default_run_dir
+    from host.trajectory import Trajectory
+
+    scenario = spec.scenario
+    folder = folder or default_run_dir("runs", scenario.name, spec.controller)
+    trajectory = Trajectory(spec.trajectory)
+    run_log = RunLog(folder, {**spec.config(), **ends.described})
+    opened = time.monotonic()
+    try:
+        return _drive_logged(spec, ends, folder, run_log, trajectory, attach, progress_label)
+    except BaseException as exc:
+        # a failed run says why, where a user looks: events.log and a summary with stop_reason
+        reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+        message = "interrupted" if reason == "interrupted" else f"{type(exc).__name__}: {exc}".splitlines()[0]
+        try:
+            run_log.event(time.monotonic() - opened, f"{reason}: {message}")
+            run_log.close({"stop_reason": reason, "error": message, "run_dir": str(folder)})
+        except Exception as log_exc:  # noqa: BLE001 - the original error matters more
+            log.error("could not record the failure in %s: %s", folder, log_exc)
+        raise
+
+
+def _drive_logged(spec: RunSpec, ends, folder: Path, run_log, trajectory, attach,  # noqa: ANN001
+                  progress_label: str | None):
     from host.actuation import Actuation
     from host.control import make_controller
     from host.loop import ControlLoop, LoopConfig
     from host.metrics import timing_warnings
-    from host.runlog import RunLog, default_run_dir
-    from host.trajectory import Trajectory
 
     scenario, profile, gains, period = spec.scenario, spec.profile, spec.gains, spec.period_s
-    folder = folder or default_run_dir("runs", scenario.name, spec.controller)
-    trajectory = Trajectory(spec.trajectory)
-    run_log = RunLog(folder, {**spec.config(), **ends.described})
     if not trajectory.feasible:
         msg = ("the paper's reference theta_d = t violates the no-side-slip constraint "
                f"(A qdot_d = 2 - d = {2 - profile.geometry.com_offset_m:.2f} m/s != 0): heading cannot be tracked")
@@ -344,8 +386,10 @@ def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> Non
     if args.json:
         print(json.dumps(summary))
         return
+    from host.cli import plain_value
+
     print(f"run folder: {folder}")
     for key in ("rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
                 "saturated_fraction", "latency_ms_p99", "frames_dropped", "realtime_factor", "stop_reason"):
         if key in summary:
-            print(f"  {key}: {summary[key]}")
+            print(f"  {key}: {plain_value(key, summary[key])}")

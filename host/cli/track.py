@@ -15,6 +15,8 @@ import math
 import time
 from pathlib import Path
 
+from host.cli import number, positive
+
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("track", help="track a colour marker in a video or image sequence, write a CSV")
@@ -26,9 +28,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     colour = p.add_mutually_exclusive_group()
     colour.add_argument("--hsv", nargs=2, metavar=("H,S,V", "H,S,V"), help="single-colour target: HSV low and high (OpenCV: H 0..179)")
     colour.add_argument("--bgr", nargs=2, metavar=("B,G,R", "B,G,R"), help="single-colour target: BGR low and high")
-    p.add_argument("--radius-m", type=float, default=0.0, help="single-colour target radius in metres (enables size checks)")
-    p.add_argument("--height-m", type=float, default=0.0, help="single-colour target height above the floor in metres")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate for image sequences (t_s = frame / fps)")
+    p.add_argument("--radius-m", type=number(0.0, 10.0, unit="m"), default=0.0, help="single-colour target radius in metres (enables size checks)")
+    p.add_argument("--height-m", type=number(0.0, 10.0, unit="m"), default=0.0, help="single-colour target height above the floor in metres")
+    p.add_argument("--fps", type=positive(10000.0, "fps"), default=30.0, help="frame rate for image sequences (t_s = frame / fps)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     return p
 
