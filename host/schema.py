@@ -178,8 +178,8 @@ class ArenaSection(_Model):
     @model_validator(mode="after")
     def _margin(self) -> "ArenaSection":
         if 2 * self.margin_m >= min(self.width_m, self.height_m):
-            raise ValueError(f"margin_m = {self.margin_m:g} leaves no room inside the {self.width_m:g} m x "
-                             f"{self.height_m:g} m arena (it must be below half the smaller side)")
+            raise ValueError(f"margin_m = {self.margin_m:g} leaves no room inside the arena (width_m x height_m "
+                             f"= {self.width_m:g} x {self.height_m:g} m): it must be below half the smaller side")
         return self
 
 
@@ -210,7 +210,7 @@ class EstimatorSection(_Model):
 
 class ScenarioFile(_Model):
     name: str
-    description: str
+    description: str = ""
     robot: str
     gains: str
     controller: Literal["tde-asmc", "tde-smc", "literal", "kinematic"]
@@ -235,14 +235,15 @@ class ScenarioFile(_Model):
                              f"{self.control_period_s:g}")
         if self.max_speed_m_s is not None and self.max_speed_m_s <= self.trajectory.peak_speed_m_s():
             raise ValueError(f"max_speed_m_s = {self.max_speed_m_s:g} must be above the reference's peak speed "
-                             f"{self.trajectory.peak_speed_m_s():.3g} m/s (the runaway stop would hold the robot)")
+                             f"{self.trajectory.peak_speed_m_s():.3g} m/s (trajectory.speed_m_s): the runaway "
+                             "limit would hold the robot")
         if self.arena is not None:
             fits_arena(self.trajectory, self.arena)
             x, y = self.sim.start_pose[:2]
             half_w, half_h = self.arena.width_m / 2 - self.arena.margin_m, self.arena.height_m / 2 - self.arena.margin_m
             if abs(x) > half_w or abs(y) > half_h:
-                raise ValueError(f"sim.start_pose ({x:g}, {y:g}) m lies outside the arena less its margin "
-                                 f"(|x| <= {half_w:g}, |y| <= {half_h:g})")
+                raise ValueError(f"sim.start_pose ({x:g}, {y:g}) m lies outside the arena less its margin: "
+                                 f"|x| <= width_m/2 - margin_m = {half_w:g}, |y| <= height_m/2 - margin_m = {half_h:g}")
         return self
 
 
@@ -254,8 +255,9 @@ def fits_arena(trajectory: TrajectorySection, arena: ArenaSection) -> None:
     if abs(cx) + ex > half_w + 1e-9 or abs(cy) + ey > half_h + 1e-9:
         biggest = min(half_w - abs(cx), (half_h - abs(cy)) * ex / ey)
         allowed = f"at most {biggest:.3g} m here" if biggest > 0 else "none fits: move centre_m"
-        raise ValueError(f"trajectory.radius_m = {trajectory.radius_m:g} does not fit the {arena.width_m:g} m x "
-                         f"{arena.height_m:g} m arena less its {arena.margin_m:g} m margin ({allowed})")
+        raise ValueError(f"trajectory.radius_m = {trajectory.radius_m:g} around centre_m ({cx:g}, {cy:g}) does not fit "
+                         f"the arena (width_m x height_m = {arena.width_m:g} x {arena.height_m:g} m) less its "
+                         f"margin_m = {arena.margin_m:g} ({allowed})")
 
 
 # ------------------------------------------------------------------- camera, floor, markers
@@ -465,8 +467,10 @@ def check_run(scenario: Any, robot: Any, period_s: float, duration_s: float, whe
         outer = peak * (1 + robot.geometry.half_track_m / traj.radius_m) if traj.kind != "figure_eight" else peak
         if outer > top_m_s:
             raise ConfigError(
-                f"'{where}': trajectory.speed_m_s = {traj.speed_m_s:g} asks the outer wheel for {outer:.3g} m/s, "
-                f"but robot '{robot.name}' tops out at {top_m_s:.3g} m/s (its motor model): lower the speed")
+                f"'{where}': trajectory.speed_m_s = {traj.speed_m_s:g} asks the outer wheel for {outer:.3g} m/s "
+                f"(radius_m {traj.radius_m:g}, half_track_m {robot.geometry.half_track_m:g}), but robot "
+                f"'{robot.name}' tops out at {top_m_s:.3g} m/s = wheel_radius_m x (supply_v - driver_drop_v) / "
+                "back_emf_v_s_per_rad: lower the speed")
     if period_s < MIN_PERIOD_S or period_s > MAX_PERIOD_S:
         raise ConfigError(f"control period {period_s:g} s: must be in {MIN_PERIOD_S:g}..{MAX_PERIOD_S:g} s")
     plant_step = float(scenario.sim.get("plant_step_s", 1e-3)) if scenario.sim else 1e-3

@@ -51,7 +51,7 @@ def test_recording_holds_every_frame_the_run_took(recorded_run: Path) -> None:
 
 
 def test_replay_finds_the_logged_poses_and_agrees_with_the_truth(recorded_run: Path, tmp_path: Path, capsys) -> None:
-    assert main(["replay", str(recorded_run), "--out", str(tmp_path), "--json", "-q"]) == 0
+    assert main(["replay", str(recorded_run), "-o", str(tmp_path), "--json", "-q"]) == 0
     s = _json_out(capsys)
     assert s["frames_replayed"] == s["frames_listed"] > 100 and s["found_disagreements"] == 0
     assert s["pose_max_vs_log_m"] < 1e-3  # the bound; lossless frames give ~1e-9
@@ -78,7 +78,7 @@ def test_replay_notices_a_changed_calibration(recorded_run: Path, tmp_path: Path
 
 def test_control_replay_reproduces_the_estimator_and_the_commands(recorded_run: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "replay"
-    assert main(["replay", str(recorded_run), "--control", "--out", str(out), "--json", "-q"]) == 0
+    assert main(["replay", str(recorded_run), "--control", "-o", str(out), "--json", "-q"]) == 0
     s = _json_out(capsys)
     assert s["steps_compared"] == s["steps_logged"] > 100
     assert s["estimate_max_vs_log_m"] < 1e-6 and s["duty_max_vs_log"] < 1e-6
@@ -88,7 +88,7 @@ def test_control_replay_reproduces_the_estimator_and_the_commands(recorded_run: 
 
 
 def test_committed_fixture_replays_to_its_expected_poses(tmp_path: Path, capsys) -> None:
-    assert main(["replay", str(FIXTURE), "--out", str(tmp_path), "--json", "-q"]) == 0
+    assert main(["replay", str(FIXTURE), "-o", str(tmp_path), "--json", "-q"]) == 0
     s = _json_out(capsys)
     expected, got = read_poses(FIXTURE / "expected_poses.csv"), read_poses(tmp_path / "poses.csv")
     assert len(got["x_m"]) == len(expected["x_m"]) == s["frames_listed"] >= 10
@@ -186,17 +186,17 @@ def test_control_replay_is_exact_through_a_link_loss_and_re_arm(tmp_path: Path, 
 def test_replay_never_writes_over_a_run(recorded_run: Path, tmp_path: Path, capsys) -> None:
     before = (recorded_run / "steps.csv").read_bytes()
     for out in (recorded_run, recorded_run / "recording"):
-        assert main(["replay", str(recorded_run), "--control", "--out", str(out), "-q"]) == 2
+        assert main(["replay", str(recorded_run), "--control", "-o", str(out), "-q"]) == 2
         assert "the recorded run itself" in capsys.readouterr().err
     other = tmp_path / "other"
     assert main(["run", "--sim", "--duration", "0.2", "--feedback", "state", "--log", str(other), "-q"]) == 0
-    assert main(["replay", str(recorded_run), "--out", str(other), "-q"]) == 2
+    assert main(["replay", str(recorded_run), "-o", str(other), "-q"]) == 2
     assert "holds another run" in capsys.readouterr().err
     assert (recorded_run / "steps.csv").read_bytes() == before
     # a previous replay's folder may be replayed into again
     again = tmp_path / "again"
     for _ in range(2):
-        assert main(["replay", str(recorded_run), "--control", "--out", str(again), "-q"]) == 0
+        assert main(["replay", str(recorded_run), "--control", "-o", str(again), "-q"]) == 0
 
 
 def test_a_problem_is_named_once_even_when_the_frames_are_read_twice(recorded_run: Path, tmp_path: Path,
@@ -205,7 +205,7 @@ def test_a_problem_is_named_once_even_when_the_frames_are_read_twice(recorded_ru
     video = run / "recording" / "video.mkv"
     with open(video, "r+b") as fh:
         fh.truncate(int(video.stat().st_size * 0.8))
-    assert main(["replay", str(run), "--control", "--json", "-q"]) == 1
+    assert main(["replay", str(run), "--control", "--json", "-q"]) == 2  # a damaged recording: input problem
     captured = capsys.readouterr()
     s = json.loads(captured.out.strip().splitlines()[-1])
     assert len(s["problems"]) == 1 and captured.err.count("truncated") == 1

@@ -19,6 +19,7 @@ import importlib
 import logging
 import math
 import os
+import re
 import sys
 from typing import Callable, Sequence
 
@@ -89,6 +90,55 @@ def count(low: int = 1, high: int = 1_000_000) -> Callable[[str], float]:
     return number(low, high, integer=True)
 
 
+def refuse_overwrite(path: "os.PathLike[str] | str", force: bool, option: str = "-o") -> None:
+    """Outputs never replace a file without ``--force``: checked before the work starts."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.is_dir():
+        raise CliError(f"{option} {path} is a folder: give a file name")
+    if path.exists() and not force:
+        raise CliError(f"{option} {path} exists: give another name, or --force to replace it")
+
+
+def add_calibration_options(p: argparse.ArgumentParser, files: Sequence[str], required: bool = False) -> None:
+    """``--calibration DIR`` (the folder the calibration commands fill) and, per file, an option
+    naming that one file (``--intrinsics``, ``--floor``, ``--markers``), which wins over the folder's."""
+    p.add_argument("--calibration", metavar="DIR",
+                   help="calibration folder (camera.yaml, floor.yaml, markers.yaml)"
+                   + ("" if required else "; or name the files one by one"))
+    for name in files:
+        option, what = CALIBRATION_FILE_OPTIONS[name]
+        p.add_argument(f"--{option}", metavar=name.upper().replace(".", "_"), help=f"{what} (instead of DIR/{name})")
+
+
+CALIBRATION_FILE_OPTIONS = {"camera.yaml": ("intrinsics", "camera intrinsics file (ROS camera_info)"),
+                            "floor.yaml": ("floor", "floor pose file"),
+                            "markers.yaml": ("markers", "marker file")}
+
+
+def calibration_file(args: argparse.Namespace, name: str, needed_for: str = "") -> "Path | None":
+    """The file ``name`` from its own option, else from ``--calibration DIR``; None if neither
+    is given. ``needed_for`` makes it required (one line says how to give it)."""
+    from pathlib import Path
+
+    option = CALIBRATION_FILE_OPTIONS[name][0]
+    given = getattr(args, option.replace("-", "_"), None)
+    folder = getattr(args, "calibration", None)
+    if folder is not None and Path(folder).is_file():
+        raise CliError(f"--calibration {folder} is a file: --calibration names a folder; "
+                       f"give the file with --{option} {folder}")
+    if folder is not None and not Path(folder).is_dir():
+        raise CliError(f"calibration folder '{folder}' not found: make it with the 'host calibrate' commands")
+    if given:
+        return Path(given)
+    if folder is not None:
+        return Path(folder) / name
+    if needed_for:
+        raise CliError(f"{needed_for} needs --{option} FILE or --calibration DIR")
+    return None
+
+
 def print_summary(summary: dict, as_json: bool) -> None:
     """A command's result: ``key: value`` lines, or (``--json``) one JSON line, last on stdout."""
     import json
@@ -123,7 +173,8 @@ def plain_value(key: str, value: object) -> str:
     else:
         text = num(value)
     if isinstance(value, (int, float, list, tuple)) and not isinstance(value, bool):
-        unit = next((u for suffix, u in _UNITS if key.endswith(suffix)), "")
+        base = re.sub(r"_(p\d+|mean|median|max|min|runs)$", "", key)  # latency_ms_p99 is in ms
+        unit = next((u for suffix, u in _UNITS if base.endswith(suffix)), "")
         if key.endswith("_fraction"):
             return f"{text}" if isinstance(value, (list, tuple)) else f"{100 * float(value):.3g} %"
         if unit:

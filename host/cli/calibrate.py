@@ -12,11 +12,12 @@ import json
 import math
 from pathlib import Path
 
-from host.cli import count, number, positive
+from host.cli import add_calibration_options, calibration_file, count, number, positive, refuse_overwrite
 
 
 def _add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line (last line of stdout)")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -36,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
     f = kinds.add_parser("floor", help="the floor's pose from a board lying on it or from measured floor points")
     f.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the board flat on the table")
-    f.add_argument("--calibration", required=True, metavar="CAMERA_YAML", help="intrinsics from 'host calibrate intrinsics'")
+    add_calibration_options(f, ["camera.yaml"])
     f.add_argument("--board", metavar="COLSxROWS", help="inner corners of the board on the floor")
     f.add_argument("--square", type=positive(10.0, "m"), metavar="METRES", help="square size in metres")
     f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
@@ -44,21 +45,21 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
     f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
     f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
-    f.add_argument("-o", "--output", default="floor.yaml", help="floor pose YAML to write (default floor.yaml)")
+    f.add_argument("-o", "--output", help="floor pose YAML to write (default: DIR/floor.yaml with --calibration DIR, "
+                                          "else floor.yaml)")
     _add_json(f)
 
     c = kinds.add_parser("colour", help="HSV bounds of the marker patches")
     c.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the marker (or use --camera)")
     c.add_argument("--camera", metavar="SPEC", help="grab the frame live, exposure and white balance locked")
     c.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
-    c.add_argument("--markers", required=True, metavar="MARKER_YAML", help="marker file to update (geometry + bounds)")
     c.add_argument("--robot", default=None, help="robot name in the marker file (default: the first)")
     c.add_argument("--front", metavar="X,Y,W,H", help="pixel region inside the front patch")
     c.add_argument("--rear", metavar="X,Y,W,H", help="pixel region inside the rear patch")
     c.add_argument("--at", metavar="X,Y,THETA", help="instead of regions: the marker's known floor pose (m, m, rad)")
-    c.add_argument("--calibration", metavar="CAMERA_YAML", help="intrinsics (needed with --at)")
-    c.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (needed with --at)")
-    c.add_argument("-o", "--output", help="marker file to write (default: overwrite --markers)")
+    add_calibration_options(c, ["markers.yaml", "camera.yaml", "floor.yaml"])  # camera and floor: for --at
+    c.add_argument("-o", "--output", help="marker file to write, the input's comments kept (default: a new file "
+                                          "beside the marker file, <name>-calibrated.yaml)")
     _add_json(c)
 
     from host.cli import calibrate_motor
@@ -103,6 +104,7 @@ def _intrinsics(args: argparse.Namespace) -> int:
     from host.cli import CliError
 
     board = BoardSpec.parse(args.board, args.square)
+    refuse_overwrite(args.output, args.force)  # before the views are collected
     if args.camera:
         from host.vision.sources import open_camera
 
@@ -160,7 +162,10 @@ def _floor(args: argparse.Namespace) -> int:
     from host.vision.geometry import CameraIntrinsics
     from host.vision.sources import read_image
 
-    intr = CameraIntrinsics.load(Path(args.calibration))
+    intr = CameraIntrinsics.load(calibration_file(args, "camera.yaml", "host calibrate floor"))
+    out = Path(args.output) if args.output else (Path(args.calibration) / "floor.yaml" if args.calibration
+                                                   else Path("floor.yaml"))
+    refuse_overwrite(out, args.force)
     if args.points:
         result = floor_from_points(intr, Path(args.points))
     else:
@@ -176,7 +181,6 @@ def _floor(args: argparse.Namespace) -> int:
         else:
             image, name = read_image(args.image), args.image
         result = floor_from_board(intr, image, board, origin, args.board_thickness, name)
-    out = Path(args.output)
     result.pose.save(out)
     pos = result.pose.camera_position_m
     lines = [
@@ -222,8 +226,11 @@ def _colour(args: argparse.Namespace) -> int:
     from host.vision.marker import MarkerSet, replace_bounds
     from host.vision.sources import read_image
 
-    markers = MarkerSet.load(Path(args.markers))
+    markers_path = calibration_file(args, "markers.yaml", "host calibrate colour")
+    markers = MarkerSet.load(markers_path)
     robot = markers.by_name(args.robot) if args.robot else markers.robots[0]
+    out = Path(args.output) if args.output else markers_path.with_name(f"{markers_path.stem}-calibrated.yaml")
+    refuse_overwrite(out, args.force)
     if args.camera:
         image, notes = _grab(args.camera, args.save_frame, lock=True)
     elif args.image:
@@ -233,11 +240,10 @@ def _colour(args: argparse.Namespace) -> int:
     shape = image.shape[:2]
     masks = []
     if args.at:
-        if not (args.calibration and args.floor):
-            raise CliError("--at needs --calibration CAMERA_YAML and --floor FLOOR_YAML")
         from host.vision.geometry import load_camera_model
 
-        model = load_camera_model(Path(args.calibration), Path(args.floor))
+        model = load_camera_model(calibration_file(args, "camera.yaml", "--at"),
+                                  calibration_file(args, "floor.yaml", "--at"))
         model.intrinsics.check_image_size(shape[1], shape[0])
         x, y, th = _pair(args.at, "--at", 3)
         masks = [patch_mask_at(model, robot, i, x, y, th, shape) for i in range(len(robot.patches))]
@@ -253,8 +259,7 @@ def _colour(args: argparse.Namespace) -> int:
         others |= m
     results = [learn_bounds(image, m, others & ~m) for m in masks]
     robot = replace_bounds(robot, results[0].bounds, results[1].bounds if len(results) > 1 else None)
-    out = Path(args.output or args.markers)
-    markers.with_robot(robot).save(out)
+    write_bounds_keeping_comments(markers_path, out, robot)
     lines = list(notes)
     summary: dict = {"robot": robot.name, "output": str(out)}
     for name, res in zip(("front", "rear"), results):
@@ -271,3 +276,27 @@ def _colour(args: argparse.Namespace) -> int:
     lines.append(f"wrote {out}")
     _emit(args, summary, lines)
     return 0
+
+
+def write_bounds_keeping_comments(source: Path, out: Path, robot) -> None:  # noqa: ANN001
+    """``source`` with ``robot``'s HSV bounds replaced, written to ``out``: comments, key order
+    and flow style kept (ruamel.yaml's round trip), so the notes in a marker file survive."""
+    from ruamel.yaml import YAML
+
+    from host.vision.marker import MarkerSet
+
+    yaml_rt = YAML()  # round-trip
+    yaml_rt.preserve_quotes = True
+    doc = yaml_rt.load(Path(source).read_text(encoding="utf-8"))
+    entry = next(r for r in doc["robots"] if str(r["name"]) == robot.name)
+    for key, patch in (("front", robot.front), ("rear", robot.rear)):
+        if patch is None or key not in entry or entry[key] is None:
+            continue
+        for name, values in (("hsv_low", patch.hsv.low), ("hsv_high", patch.hsv.high)):
+            seq = entry[key][name]
+            seq[:] = [int(v) for v in values]  # in place: the list keeps its [a, b, c] style
+    tmp = Path(out).with_name(Path(out).name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        yaml_rt.dump(doc, fh)
+    MarkerSet.load(tmp)  # what was written reads back as a marker file
+    tmp.replace(out)

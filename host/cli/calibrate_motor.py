@@ -19,13 +19,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", action="store_true", help="run the step tests on the simulated robot")
     p.add_argument("--camera", help="bench camera (device index, file or URL)")
     p.add_argument("--port", help="bench link (serial device or socket:// URL)")
-    p.add_argument("--calibration", default=".", metavar="DIR",
+    p.add_argument("--calibration", metavar="DIR",
                    help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run)")
     p.add_argument("--yes", action="store_true", help="bench: start the step tests without asking")
     p.add_argument("--scenario", default="bench", help="scenario for the robot profile and sim (default bench)")
     p.add_argument("--feedback", choices=("vision", "state"), default="vision", help="sim: poses from the camera or the plant")
     p.add_argument("--duties", help="comma-separated duties to step through (default 0.45..1.0)")
-    p.add_argument("-o", "--output", default="motor.yaml", help="motor file to write (default motor.yaml)")
+    p.add_argument("-o", "--output", help="motor file to write (default: DIR/motor.yaml with --calibration DIR, "
+                                          "else motor.yaml here)")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
     p.add_argument("--seed", type=count(0, 2**32 - 1), default=0)
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
 
@@ -37,8 +39,17 @@ def run(args: argparse.Namespace) -> int:
     from host.model import load_profile
     from host.scenario import load_scenario
 
+    from pathlib import Path
+
+    from host.cli import refuse_overwrite
+
     if not args.sim and not (args.camera and args.port):
         raise CliError("give --camera and --port (the bench), or --sim")
+    if not args.sim and not args.calibration:
+        raise CliError("the bench needs --calibration DIR (camera.yaml, floor.yaml, markers.yaml)")
+    output = Path(args.output) if args.output else (Path(args.calibration) / "motor.yaml" if args.calibration
+                                                      else Path("motor.yaml"))
+    refuse_overwrite(output, args.force)  # before the robot moves
     scenario = load_scenario(args.scenario)
     profile = load_profile(scenario.robot)
     if profile.actuator.kind != "dc_motor":
@@ -63,8 +74,9 @@ def run(args: argparse.Namespace) -> int:
     # the battery as the firmware measured it during the steps (the profile's nominal otherwise)
     supply_v = telemetry.battery_v if telemetry is not None and telemetry.battery_v > 3.0 else m.supply_v
     fit = fit_motor(records, g.mass_kg, g.wheel_radius_m, supply_v)
-    write_motor_file(args.output, fit, profile.name)
-    summary = {"output": args.output, "back_emf_v_s_per_rad": fit.back_emf_v_s_per_rad,
+    write_motor_file(output, fit, profile.name)
+    print(f"wrote {output.resolve()}")
+    summary = {"output": str(output), "back_emf_v_s_per_rad": fit.back_emf_v_s_per_rad,
                "dead_band_v": fit.dead_band_v, "resistance_over_efficiency_ohm": fit.resistance_over_efficiency_ohm,
                "time_constant_s": fit.time_constant_s, "response_delay_s": fit.response_delay_s,
                "speed_line_r2": fit.speed_line_r2,

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from host.cli import CliError, number, print_summary
+from host.cli.exit_codes import ExitCode
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder made with 'host run --record' (or its recording/)")
     p.add_argument("--control", action="store_true",
                    help="also run the estimator and controller offline on the recording and compare with the log")
-    p.add_argument("--out", metavar="DIR", help="where to write the replay (default: RUN_DIR/replay)")
+    p.add_argument("-o", "--output", metavar="DIR", help="where to write the replay (default: RUN_DIR/replay)")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="with --control: watch the replay in the live view (as 'host run --view')")
     p.add_argument("--speed", type=number(0.0, 1000.0), metavar="FACTOR",
@@ -44,15 +45,13 @@ def run(args: argparse.Namespace) -> int:
 
     if (args.view or args.speed is not None) and not args.control:
         raise CliError("--view and --speed replay the loop: add --control")
-    if args.speed is not None and args.speed < 0:
-        raise CliError("--speed must be 0 (as fast as it goes) or positive")
     if args.view:
         from host.cli.live_view import check_view_address
 
         check_view_address(args.view)
     recording = open_recording(args.run_dir)
     run_dir = recording.folder.parent if recording.folder.name == "recording" else None
-    out = Path(args.out) if args.out else (run_dir or recording.folder) / "replay"
+    out = Path(args.output) if args.output else (run_dir or recording.folder) / "replay"
     _check_out(out, recording.folder, run_dir)
     out.mkdir(parents=True, exist_ok=True)
     localiser = load_localiser(*recording.calibration_files())
@@ -70,17 +69,18 @@ def run(args: argparse.Namespace) -> int:
     for problem in recording.problems:
         print(f"host replay: warning: {problem}", file=sys.stderr)
     print_summary(summary, args.json)
-    return 1 if recording.problems else 0
+    # a damaged or unfinished recording is an input problem (the warnings above name it)
+    return ExitCode.USAGE if recording.problems else ExitCode.OK
 
 
 def _check_out(out: Path, recording_dir: Path, run_dir: Path | None) -> None:
     """A replay writes a run folder of its own: never over the run it replays, or another run."""
     target = out.resolve()
     if target in {recording_dir.resolve(), *([run_dir.resolve()] if run_dir else [])}:
-        raise CliError(f"--out {out} is the recorded run itself: give another folder (default: RUN_DIR/replay)")
+        raise CliError(f"-o {out} is the recorded run itself: give another folder (default: RUN_DIR/replay)")
     config = target / "config.yaml"
     if (target / "steps.csv").is_file() and not (config.is_file() and "replay_of:" in config.read_text(errors="replace")):
-        raise CliError(f"--out {out} holds another run (steps.csv): give an empty folder or a previous replay's")
+        raise CliError(f"-o {out} holds another run (steps.csv): give an empty folder or a previous replay's")
 
 
 def _replay_control(args: argparse.Namespace, recording, run_dir: Path | None, out: Path) -> dict:  # noqa: ANN001

@@ -178,6 +178,18 @@ class RunSpec:
             raise ConfigError(f"'{where}' is not a run's config.yaml (missing or bad {exc})") from None
 
 
+def _named(load, name: str, scenario: str, key: str):  # noqa: ANN001, ANN202
+    """``load(name)`` for the file a scenario names: an unknown name points at the scenario's key."""
+    from host.config import ConfigError
+
+    try:
+        return load(name)
+    except ConfigError as exc:
+        if "unknown" in str(exc) or "not found" in str(exc):
+            raise ConfigError(f"scenario '{scenario}': key '{key}': {exc}") from None
+        raise
+
+
 def resolve_spec(args: argparse.Namespace) -> RunSpec:
     from host.control import load_gains, make_controller
     from host.model import load_motor_fit, load_profile
@@ -189,8 +201,8 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     # an option given is used as given (its type checked the range): never a silent substitute
     period = args.period if args.period is not None else scenario.control_period_s
     duration = args.duration if args.duration is not None else scenario.duration_s
-    profile = load_profile(scenario.robot)
-    gains = load_gains(args.gains or scenario.gains)
+    profile = _named(load_profile, scenario.robot, args.scenario, "robot")
+    gains = load_gains(args.gains) if args.gains else _named(load_gains, scenario.gains, args.scenario, "gains")
     check_run(scenario, profile, period, duration, str(args.scenario))  # rules between the files
     traj_cfg = scenario.trajectory  # the schema checked it fits the arena: never shrunk silently
     make_controller(controller_name, profile.geometry, gains, period)  # fail early on a bad name

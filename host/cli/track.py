@@ -15,16 +15,16 @@ import math
 import time
 from pathlib import Path
 
-from host.cli import number, positive
+from host.cli import add_calibration_options, number, positive
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("track", help="track a colour marker in a video or image sequence, write a CSV")
     p.add_argument("video", metavar="VIDEO", help="video file, image directory or glob ('frames/*.png')")
-    p.add_argument("--csv", required=True, metavar="OUT", help="per-frame results")
-    p.add_argument("--calibration", metavar="CAMERA_YAML", help="intrinsics (ROS camera_info) for floor coordinates")
-    p.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (with --calibration)")
-    p.add_argument("--markers", metavar="MARKER_YAML", help="marker file (default: the bench robot's two-patch marker)")
+    p.add_argument("-o", "--output", required=True, metavar="CSV", help="per-frame results (CSV file to write)")
+    p.add_argument("--force", action="store_true", help="replace the CSV file if it exists")
+    # floor coordinates need camera.yaml and floor.yaml; the marker default is the bench robot's
+    add_calibration_options(p, ["camera.yaml", "floor.yaml", "markers.yaml"])
     colour = p.add_mutually_exclusive_group()
     colour.add_argument("--hsv", nargs=2, metavar=("H,S,V", "H,S,V"), help="single-colour target: HSV low and high (OpenCV: H 0..179)")
     colour.add_argument("--bgr", nargs=2, metavar=("B,G,R", "B,G,R"), help="single-colour target: BGR low and high")
@@ -56,15 +56,22 @@ def run(args: argparse.Namespace) -> int:
     from host.vision.marker import HsvBounds, MarkerSet, single_colour_target
     from host.vision.sources import CameraSourceConfig, open_camera
 
-    if bool(args.calibration) != bool(args.floor):
-        raise CliError("floor coordinates need both --calibration CAMERA_YAML and --floor FLOOR_YAML")
-    model = load_camera_model(Path(args.calibration), Path(args.floor)) if args.calibration else None
+    from host.cli import calibration_file, refuse_overwrite
+
+    refuse_overwrite(args.output, args.force)
+    camera_yaml, floor_yaml = calibration_file(args, "camera.yaml"), calibration_file(args, "floor.yaml")
+    if bool(camera_yaml) != bool(floor_yaml):
+        raise CliError("floor coordinates need both --intrinsics FILE and --floor FILE (or --calibration DIR)")
+    model = load_camera_model(camera_yaml, floor_yaml) if camera_yaml else None
+    markers_yaml = calibration_file(args, "markers.yaml")
+    if markers_yaml is not None and not markers_yaml.is_file() and not args.markers:
+        markers_yaml = None  # a calibration folder without its own marker file: the bench robot's
     if args.hsv or args.bgr:
         space, pair = ("hsv", args.hsv) if args.hsv else ("bgr", args.bgr)
         lo, hi = (_triple(v, f"--{space}") for v in pair)
         markers = single_colour_target(HsvBounds(lo, hi, space), height_m=args.height_m, radius_m=args.radius_m)
     else:
-        markers = MarkerSet.load(Path(args.markers) if args.markers else BENCH_MARKER_YAML)
+        markers = MarkerSet.load(markers_yaml or BENCH_MARKER_YAML)
     two = any(r.rear is not None for r in markers.robots)
     several = len(markers.robots) > 1
     # without geometry the expected patch sizes are unknown: only colour and shape decide
@@ -77,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     n_frames = n_found = 0
     track_s = 0.0
     t_start = time.perf_counter()
-    out = Path(args.csv)
+    out = Path(args.output)
     with out.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(fields)

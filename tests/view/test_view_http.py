@@ -184,7 +184,7 @@ def test_a_replay_can_be_watched(tmp_path):
     r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--duration", "3", "--record",
                         "--log", str(run), "-q"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    view = start_with_view(["replay", str(run), "--control", "-q", "--out", str(tmp_path / "replay")])
+    view = start_with_view(["replay", str(run), "--control", "-q", "-o", str(tmp_path / "replay")])
     try:
         state = _state_when(view.url, lambda s: s.get("frames", 0) >= 10)
         assert state is not None, "the replay's view never showed 10 frames"

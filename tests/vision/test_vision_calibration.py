@@ -70,7 +70,7 @@ def test_unreadable_and_missing_images_are_one_line(tmp_path):
 
 
 def test_missing_calibration_file_is_one_line(tmp_path):
-    r = run_host("calibrate", "floor", "x.png", "--calibration", str(tmp_path / "camera.yaml"), "--board", "9x6", "--square", "0.03")
+    r = run_host("calibrate", "floor", "x.png", "--intrinsics", str(tmp_path / "camera.yaml"), "--board", "9x6", "--square", "0.03")
     assert_one_line_error(r, "camera.yaml", "not found", "host calibrate intrinsics")
 
 
@@ -103,7 +103,7 @@ def test_floor_cli_writes_a_loadable_file(bench_model, tmp_path):
     bench_model.intrinsics.save(cam)
     cv2.imwrite(str(tmp_path / "board.png"), render_floor_board(bench_model, 9, 6, 0.06))
     out = tmp_path / "floor.yaml"
-    r = run_host("calibrate", "floor", str(tmp_path / "board.png"), "--calibration", str(cam), "--board", "9x6",
+    r = run_host("calibrate", "floor", str(tmp_path / "board.png"), "--intrinsics", str(cam), "--board", "9x6",
                  "--square", "0.06", "-o", str(out), "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])

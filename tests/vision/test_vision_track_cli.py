@@ -43,7 +43,7 @@ def read_csv(path):
 def test_track_video_with_calibration(clip, tmp_path):
     d, truths = clip
     out = tmp_path / "out.csv"
-    r = run_host("track", str(d / "clip.avi"), "--csv", str(out), "--calibration", str(BENCH_CAMERA_YAML),
+    r = run_host("track", str(d / "clip.avi"), "-o", str(out), "--intrinsics", str(BENCH_CAMERA_YAML),
                  "--floor", str(BENCH_FLOOR_YAML), "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
@@ -62,7 +62,7 @@ def test_track_video_with_calibration(clip, tmp_path):
 def test_track_single_colour_in_pixels(clip, tmp_path):
     d, truths = clip
     out = tmp_path / "out.csv"
-    r = run_host("track", str(d / "seq" / "*.png"), "--csv", str(out), "--hsv", "45,100,50", "75,255,255", "--json")
+    r = run_host("track", str(d / "seq" / "*.png"), "-o", str(out), "--hsv", "45,100,50", "75,255,255", "--json")
     assert r.returncode == 0, r.stderr
     rows = read_csv(out)
     assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence"]
@@ -74,31 +74,31 @@ def test_track_single_colour_in_pixels(clip, tmp_path):
 def test_track_bgr_bounds_and_a_directory(clip, tmp_path):
     d, _ = clip
     out = tmp_path / "out.csv"
-    r = run_host("track", str(d / "seq"), "--csv", str(out), "--bgr", "0,90,0", "110,255,120", "--json")
+    r = run_host("track", str(d / "seq"), "-o", str(out), "--bgr", "0,90,0", "110,255,120", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout.strip().splitlines()[-1])["found"] == 40
 
 
 def test_track_bad_input_is_one_line(clip, tmp_path):
     d, _ = clip
-    assert_one_line_error(run_host("track", str(tmp_path / "none.avi"), "--csv", str(tmp_path / "o.csv")), "not found")
-    assert_one_line_error(run_host("track", str(tmp_path / "*.png"), "--csv", str(tmp_path / "o.csv")), "no images match")
+    assert_one_line_error(run_host("track", str(tmp_path / "none.avi"), "-o", str(tmp_path / "o.csv")), "not found")
+    assert_one_line_error(run_host("track", str(tmp_path / "*.png"), "-o", str(tmp_path / "o.csv")), "no images match")
     bad = tmp_path / "bad.avi"
     bad.write_bytes(b"\x00" * 1000)
-    assert_one_line_error(run_host("track", str(bad), "--csv", str(tmp_path / "o.csv")), "bad.avi")
+    assert_one_line_error(run_host("track", str(bad), "-o", str(tmp_path / "o.csv")), "bad.avi")
     assert_one_line_error(
-        run_host("track", str(d / "clip.avi"), "--csv", str(tmp_path / "o.csv"), "--calibration", str(tmp_path / "c.yaml"),
+        run_host("track", str(d / "clip.avi"), "-o", str(tmp_path / "o.csv"), "--intrinsics", str(tmp_path / "c.yaml"),
                  "--floor", str(BENCH_FLOOR_YAML)),
         "c.yaml", "not found",
     )
-    assert_one_line_error(run_host("track", str(d / "seq"), "--csv", str(tmp_path / "o.csv"), "--hsv", "1,2", "3,4,5"), "three")
+    assert_one_line_error(run_host("track", str(d / "seq"), "-o", str(tmp_path / "o.csv"), "--hsv", "1,2", "3,4,5"), "three")
 
 
 def test_calibration_for_another_resolution_is_rejected(clip, tmp_path):
     from host.vision import BENCH_CAMERA_720P_YAML
 
     d, _ = clip
-    r = run_host("track", str(d / "clip.avi"), "--csv", str(tmp_path / "o.csv"), "--calibration", str(BENCH_CAMERA_720P_YAML),
+    r = run_host("track", str(d / "clip.avi"), "-o", str(tmp_path / "o.csv"), "--intrinsics", str(BENCH_CAMERA_720P_YAML),
                  "--floor", str(BENCH_FLOOR_YAML))
     assert_one_line_error(r, "640x480", "1280x720")
 
