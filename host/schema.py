@@ -233,17 +233,8 @@ class ScenarioFile(_Model):
         if self.sim.plant_step_s > self.control_period_s:
             raise ValueError(f"sim.plant_step_s = {self.sim.plant_step_s:g} must not exceed control_period_s = "
                              f"{self.control_period_s:g}")
-        if self.max_speed_m_s is not None and self.max_speed_m_s <= self.trajectory.peak_speed_m_s():
-            raise ValueError(f"max_speed_m_s = {self.max_speed_m_s:g} must be above the reference's peak speed "
-                             f"{self.trajectory.peak_speed_m_s():.3g} m/s (trajectory.speed_m_s): the runaway "
-                             "limit would hold the robot")
-        if self.arena is not None:
+        if self.arena is not None:  # (a start pose outside it is allowed: the run stops at once, exit 3)
             fits_arena(self.trajectory, self.arena)
-            x, y = self.sim.start_pose[:2]
-            half_w, half_h = self.arena.width_m / 2 - self.arena.margin_m, self.arena.height_m / 2 - self.arena.margin_m
-            if abs(x) > half_w or abs(y) > half_h:
-                raise ValueError(f"sim.start_pose ({x:g}, {y:g}) m lies outside the arena less its margin: "
-                                 f"|x| <= width_m/2 - margin_m = {half_w:g}, |y| <= height_m/2 - margin_m = {half_h:g}")
         return self
 
 

@@ -94,7 +94,7 @@ def test_tde_estimate_equals_the_true_lumped_term():
 
 def _run(host_cli, controller, duration="8"):
     r = host_cli("run", "--sim", "--scenario", "paper", "--feedback", "state", "--controller", controller,
-                 "--duration", duration, "--json", "--log", f"/tmp/pytest-paper-{controller}")
+                 "--duration", duration, "--json", "--log", f"/tmp/pytest-paper-{controller}", "--force")
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 

@@ -149,7 +149,7 @@ def test_ports_on_this_machine_says_there_are_none():
     if _usb_ports_here():
         pytest.skip("this machine has USB serial ports")
     r = host("ports")
-    assert r.returncode == 0 and r.stderr == ""
+    assert r.returncode == 1 and r.stderr == ""  # none found: exit 1
     assert len(lines(r)) == 1
     assert lines(r)[0].startswith("no USB serial ports found") and "cable" in r.stdout and "dialout" in r.stdout
     r = host("ports", "--json")
@@ -202,7 +202,7 @@ def test_ports_with_only_a_builtin_uart_says_no_usb_ports(monkeypatch, capsys):
     from host.cli import main
 
     _fake_comports(monkeypatch, [_port("/dev/ttyS4")])
-    assert main(["ports"]) == 0
+    assert main(["ports"]) == 1  # no USB port: exit 1
     out = capsys.readouterr().out.strip().splitlines()
     assert len(out) == 1 and out[0].startswith("no USB serial ports found") and "/dev/ttyS4" in out[0]
 

@@ -20,7 +20,7 @@ def test_robot_outside_the_arena_margin_is_stopped_and_the_run_ends(host_cli, tm
     scen = _scenario(tmp_path, BENCH.replace("start_pose: [0.3, -0.1, 1.5708]", "start_pose: [0.95, 0.0, 0.0]"))
     run = tmp_path / "run"
     r = host_cli("run", "--sim", "--scenario", scen, "--duration", "5", "--json", "--log", str(run))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 3, r.stderr  # a safety stop
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["stop_reason"] == "arena edge"
     assert "arena margin" in (run / "events.log").read_text()

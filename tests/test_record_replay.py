@@ -104,7 +104,7 @@ def test_truncated_recording_replays_what_is_intact(recorded_run: Path, tmp_path
     video = run / "recording" / "video.mkv"
     with open(video, "r+b") as fh:
         fh.truncate(int(video.stat().st_size * 0.5))
-    assert main(["replay", str(run), "--json", "-q"]) == 1
+    assert main(["replay", str(run), "--json", "-q"]) == 2  # a damaged recording
     captured = capsys.readouterr()
     s = json.loads(captured.out.strip().splitlines()[-1])
     assert 0 < s["frames_replayed"] < s["frames_listed"]
@@ -118,7 +118,7 @@ def test_damaged_frames_are_skipped_and_named(recorded_run: Path, tmp_path: Path
     with open(video, "r+b") as fh:
         fh.seek(int(video.stat().st_size * 0.5))
         fh.write(os.urandom(20000))
-    assert main(["replay", str(run), "--json", "-q"]) == 1
+    assert main(["replay", str(run), "--json", "-q"]) == 2  # a damaged recording
     captured = capsys.readouterr()
     s = json.loads(captured.out.strip().splitlines()[-1])
     assert "damaged frames" in captured.err
@@ -134,7 +134,7 @@ def test_a_killed_run_leaves_a_readable_recording(recorded_run: Path, tmp_path: 
     table = run / "recording" / "frames.csv"
     text = table.read_text()
     table.write_text(text[: int(len(text) * 0.7)])  # cut inside a row
-    assert main(["replay", str(run), "--json", "-q"]) == 1
+    assert main(["replay", str(run), "--json", "-q"]) == 2  # a damaged recording
     captured = capsys.readouterr()
     s = json.loads(captured.out.strip().splitlines()[-1])
     assert "not closed" in captured.err and "damaged" in captured.err

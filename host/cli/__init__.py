@@ -242,8 +242,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 def _quiet_opencv(verbose: int) -> None:
     """OpenCV's own WARN lines (a camera backend probing, a codec) only with -v."""
     level = "INFO" if verbose >= 2 else ("WARNING" if verbose >= 1 else "ERROR")
-    os.environ.setdefault("OPENCV_LOG_LEVEL", level)  # read when cv2 is first imported
-    os.environ.setdefault("OPENCV_VIDEOIO_DEBUG", "0")
+    os.environ["OPENCV_LOG_LEVEL"] = level  # read when cv2 is first imported (here, or in a child process)
     if "cv2" in sys.modules:  # already imported: set it directly
         try:
             sys.modules["cv2"].setLogLevel({"ERROR": 2, "WARNING": 3, "INFO": 4}[level])

@@ -5,8 +5,8 @@ import json
 
 def test_bench_view_reports_both_kinds(host_cli):
     r = host_cli("bench", "view", "--repeats", "1", "--duration", "10", "--json")
-    assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert r.returncode == (0 if out["goals_met"] else 4), r.stderr  # 4: goals missed (they are timings)
     for key in ("realtime_factor_no_view", "realtime_factor_view", "realtime_factor_ratio",
                 "host_ms_p99_no_view", "host_ms_p99_view", "client_frames", "client_trace_samples"):
         assert key in out
