@@ -24,9 +24,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from host.config import ConfigError
 
 # ----------------------------------------------------------------------------- types
-Num = Annotated[float, Field(allow_inf_nan=False)]
-Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Num = Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]
+Pos = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]
 Fraction = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 Triple = Annotated[list[Num], Field(min_length=3, max_length=3)]
 PosTriple = Annotated[list[Pos], Field(min_length=3, max_length=3)]
@@ -282,13 +283,15 @@ class CameraFile(_Model):
         if (k.rows, k.cols) != (3, 3):
             raise ValueError(f"camera_matrix must be 3 x 3, got {k.rows} x {k.cols}")
         fx, cx, fy, cy = k.data[0], k.data[2], k.data[4], k.data[5]
-        if fx <= 0 or fy <= 0:
-            raise ValueError(f"camera_matrix fx = {fx:g}, fy = {fy:g} px: focal lengths must be positive")
+        for i, name, v in ((0, "fx", fx), (4, "fy", fy)):
+            if v <= 0:
+                raise ValueError(f"camera_matrix.data[{i}] ({name}) = {v:g} px: a focal length must be positive")
         if k.data[8] != 1.0:
-            raise ValueError(f"camera_matrix[2][2] = {k.data[8]:g} must be 1")
-        if not (0 <= cx <= self.image_width and 0 <= cy <= self.image_height):
-            raise ValueError(f"principal point ({cx:g}, {cy:g}) px lies outside the {self.image_width} x "
-                             f"{self.image_height} image")
+            raise ValueError(f"camera_matrix.data[8] = {k.data[8]:g}: must be 1")
+        for i, name, v, size in ((2, "cx", cx, self.image_width), (5, "cy", cy, self.image_height)):
+            if not 0 <= v <= size:
+                raise ValueError(f"camera_matrix.data[{i}] ({name}) = {v:g} px: the principal point must lie inside "
+                                 f"the {self.image_width} x {self.image_height} image (image_width, image_height)")
         return self
 
 
@@ -348,13 +351,20 @@ class MarkersFile(_Model):
 
 
 class RecordingFile(_Model):
-    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False, frozen=True)
-    format: str
+    """A recording's ``recording.yaml`` (host/recording.py writes it)."""
+
+    format: Literal["tde-robot-recording"]
     version: Annotated[int, Field(ge=1)]
     video: str
+    codec: str = ""
+    robot: str = "robot"
+    source: str = ""
+    loop_t0_s: Finite | None = None  # a clock time (monotonic: can exceed 1e6 s of uptime)
+    frames: Annotated[int, Field(ge=0)] = 0
     complete: bool = False
+    width_px: Annotated[int, Field(ge=1, le=20000)] | None = None  # set by the first frame
+    height_px: Annotated[int, Field(ge=1, le=20000)] | None = None
     frames_left_out: Annotated[int, Field(ge=0)] | None = 0
-    loop_t0_s: Num | None = None
 
 
 SCHEMAS: dict[str, type[_Model]] = {

@@ -81,6 +81,15 @@ def number(low: float | None = None, high: float | None = None, *, integer: bool
     return parse
 
 
+def speed_factor(text: str) -> float:
+    """``--speed``: 0 (as fast as it goes) or 0.01..1000 times real time (slower would take ages,
+    and a factor like 1e-300 overflows the clock)."""
+    value = number(0.0, 1000.0)(text)
+    if 0 < value < 0.01:
+        raise argparse.ArgumentTypeError(f"{text}: must be 0 (as fast as it goes) or 0.01 to 1000 (times real time)")
+    return value
+
+
 def positive(high: float, unit: str = "") -> Callable[[str], float]:
     """A finite number above 0 and at most ``high``."""
     return number(0.0, high, low_open=True, unit=unit)

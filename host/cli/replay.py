@@ -17,7 +17,7 @@ import logging
 import sys
 from pathlib import Path
 
-from host.cli import CliError, number, print_summary
+from host.cli import CliError, print_summary, speed_factor
 from host.cli.exit_codes import ExitCode
 
 log = logging.getLogger(__name__)
@@ -31,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="DIR", help="where to write the replay (default: RUN_DIR/replay)")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="with --control: watch the replay in the live view (as 'host run --view')")
-    p.add_argument("--speed", type=number(0.0, 1000.0), metavar="FACTOR",
+    p.add_argument("--speed", type=speed_factor, metavar="FACTOR",
                    help="with --control: times real time (default: 1 with --view, else as fast as it goes)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     return p

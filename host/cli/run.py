@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from host.cli import CliError, count, number, positive
+from host.cli import CliError, count, number, positive, speed_factor
 from host.cli.exit_codes import ExitCode, for_stop_reason
 from host.schema import MAX_DURATION_S, MAX_PERIOD_S, MIN_PERIOD_S
 
@@ -52,7 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
-    p.add_argument("--speed", type=number(0.0, 1000.0), metavar="FACTOR",
+    p.add_argument("--speed", type=speed_factor, metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
 

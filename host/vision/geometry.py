@@ -56,7 +56,11 @@ def read_versioned(path: Path, what: str, fix: str, file_format: str, max_versio
     data = _read_yaml(path, what, fix)
     if data.get("format") != file_format:
         raise CalibrationFileError(f"'{path}' is not a {what} file (format: {file_format} missing): {fix}")
-    if int(data.get("version", 0)) > max_version:
+    version = data.get("version", 0)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise CalibrationFileError(f"'{path}': version = {version!r}: must be an integer (this host reads up to "
+                                   f"{max_version}): {fix}")
+    if version > max_version:
         raise CalibrationFileError(
             f"{what} file '{path}' is version {data.get('version')}, this host reads up to {max_version}: update the host")
     return data
@@ -258,7 +262,8 @@ class FloorPose:
             raise CalibrationFileError(f"floor pose file '{path}' needs 'rvec' and 'tvec_m' (3 numbers each): {fix}") from None
         pose = FloorPose(rvec, tvec, data.get("reprojection_error_mm"), str(data.get("source", "")))
         if pose.camera_position_m[2] <= 0:
-            raise CalibrationFileError(f"floor pose file '{path}' puts the camera below the floor: {fix}")
+            raise CalibrationFileError(f"floor pose file '{path}' puts the camera below the floor (rvec and tvec_m "
+                                       f"place it at z = {pose.camera_position_m[2]:.3f} m): {fix}")
         return pose
 
 
