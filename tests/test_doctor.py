@@ -153,7 +153,7 @@ def test_ports_on_this_machine_says_there_are_none():
     assert len(lines(r)) == 1
     assert lines(r)[0].startswith("no USB serial ports found") and "cable" in r.stdout and "dialout" in r.stdout
     r = host("ports", "--json")
-    assert r.returncode == 0 and json.loads(r.stdout.strip().splitlines()[-1]) == []
+    assert r.returncode == 1 and json.loads(r.stdout.strip().splitlines()[-1]) == []
 
 
 def _fake_comports(monkeypatch, entries) -> None:
