@@ -31,7 +31,7 @@ RESET_PORF, RESET_WDRF = 0x01, 0x08
 LOW_BATTERY_MS = 500
 FAILSAFE_MIN_MS, FAILSAFE_MAX_MS = 20, 5000
 TELEMETRY_MIN_MS, TELEMETRY_MAX_MS = 10, 1000
-FW_VERSION = (1, 0, 0)
+FW_VERSION = (1, 1, 0)
 U16 = 0xFFFF
 
 
@@ -60,6 +60,8 @@ class FwCore:
         self.last_error = 0
         self.low_batt = False
         self.seq_applied = 0
+        self.seq_fresh = 0  # SET_PWM must be newer than this (the last applied, or the ARM's seq)
+        self.err_stale = 0
         self.telem_seq = 0
         self.target = [0, 0]
         self.applied = [0, 0]
@@ -135,10 +137,15 @@ class FwCore:
             if self.state != ARMED:
                 self._nak(mtype, seq, P.ErrorCode.NOT_ARMED)
                 return
+            if not P.seq_newer(seq, self.seq_fresh):  # replayed or reordered
+                self.err_stale = self._sat(self.err_stale)
+                self._nak(mtype, seq, P.ErrorCode.STALE)
+                return
             self.target = [_clamp(r, self.cfg.pwm_limit), _clamp(l, self.cfg.pwm_limit)]
             if self.cfg.slew_per_s == 0:
                 self.applied = list(self.target)
             self.seq_applied = seq
+            self.seq_fresh = seq
             self.last_cmd_ms = now_ms
         elif mtype == P.MsgType.ARM:
             if self.state == FAULT:
@@ -146,6 +153,7 @@ class FwCore:
                 return
             self._motors_off()
             self.state = ARMED
+            self.seq_fresh = seq  # a new freshness window
             self.last_cmd_ms = self.last_tick_ms = now_ms
             self._ack(mtype, seq)
         elif mtype == P.MsgType.STOP:

@@ -4,7 +4,7 @@
  *   t MS           advance the clock to MS, ticking every millisecond (as the firmware loop does)
  *   rx HEX         feed received bytes
  *   batt MV        battery voltage
- *   state          -> "state S R L SEQ RX_OK CRC FRAME REJECTED OVERFLOW FAILSAFES"
+ *   state          -> "state S R L SEQ RX_OK CRC FRAME REJECTED OVERFLOW FAILSAFES STALE"
  *   tx             -> "tx HEX" (bytes transmitted since the last "tx")
  */
 #include <stdio.h>
@@ -50,9 +50,9 @@ int main(void)
         } else if (!strncmp(line, "batt ", 5)) {
             fw_core_set_battery(&core, (uint16_t)atoi(line + 5));
         } else if (!strncmp(line, "state", 5)) {
-            printf("state %u %d %d %u %u %u %u %u %u %u\n", core.state, core.applied[0], core.applied[1],
+            printf("state %u %d %d %u %u %u %u %u %u %u %u\n", core.state, core.applied[0], core.applied[1],
                    core.seq_applied, core.rx_ok, core.err_crc, core.err_frame, core.err_rejected, core.err_overflow,
-                   core.failsafe_count);
+                   core.failsafe_count, core.err_stale);
         } else if (!strncmp(line, "tx", 2)) {
             size_t i;
             printf("tx ");

@@ -114,6 +114,39 @@ int main(void)
     send(MSG_STOP, 40, NULL, 0);
     CHECK(c.state == FW_STATE_DISARMED && c.applied[0] == 0, "stop");
 
+    /* freshness: SET_PWM must be newer than the last applied one, or than the ARM (int16 wrap) */
+    reset(1);
+    send(MSG_ARM, 100, NULL, 0);
+    pwm(100, 50, 50);
+    CHECK(c.applied[0] == 0 && count_tx(MSG_NAK, &code) == 1 && code == PROTO_ERR_STALE, "seq of the ARM is stale");
+    pwm(99, 50, 50);
+    CHECK(c.applied[0] == 0 && c.err_stale == 2, "older than the ARM is stale");
+    pwm(101, 50, 50);
+    CHECK(c.applied[0] == 50 && c.seq_applied == 101, "newer applied");
+    pwm(101, 80, 80);
+    CHECK(c.applied[0] == 50 && c.err_stale == 3 && c.last_error == PROTO_ERR_STALE, "replay of the last frame");
+    pwm(60, 80, 80);
+    CHECK(c.applied[0] == 50 && c.err_stale == 4 && c.err_rejected == 4, "old frame rejected, counted as a NAK too");
+    pwm(103, 70, 70); /* a gap is fine (frames lost on the way) */
+    CHECK(c.applied[0] == 70 && c.seq_applied == 103, "gap accepted");
+    {
+        /* a bridge re-sending old frames does not hold off the failsafe */
+        int k;
+        for (k = 0; k < 30; k++) { advance(10); pwm((uint16_t)(101 + (k % 3)), 90, 90); }
+        CHECK(c.state == FW_STATE_FAILSAFE && c.applied[0] == 0, "stale frames do not feed the failsafe");
+    }
+    send(MSG_ARM, 65530, NULL, 0);
+    pwm(65535, 10, 10);
+    CHECK(c.applied[0] == 10, "window reset on ARM (any seq)");
+    pwm(1, 20, 20);
+    CHECK(c.applied[0] == 20 && c.seq_applied == 1, "wrap-around 65535 -> 1 is newer");
+    pwm(65534, 30, 30);
+    CHECK(c.applied[0] == 20, "65534 after 1 is stale");
+    send(MSG_STOP, 2, NULL, 0);
+    send(MSG_ARM, 3, NULL, 0); /* a restarted host counts from 1 again: ARM opens a new window */
+    pwm(4, 40, 40);
+    CHECK(c.applied[0] == 40, "after re-ARM a low seq is accepted");
+
     /* configuration: ranges, pwm limit, slew */
     reset(1);
     config(10, 255, 0, 50, 0);

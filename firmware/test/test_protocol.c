@@ -119,6 +119,42 @@ static void test_invalid(const char *doc)
     CHECK(n >= 5, "invalid vectors missing");
 }
 
+static void test_seq_newer(const char *doc)
+{
+    const char *cur = NULL, *o;
+    int n = 0;
+    while ((o = vec_next(doc, "seq_newer", &cur))) {
+        long seq = vec_int(o, "seq"), ref = vec_int(o, "ref"), want = vec_int(o, "newer");
+        CHECK(proto_seq_newer((uint16_t)seq, (uint16_t)ref) == want, "seq %ld newer than %ld: want %ld", seq, ref,
+              want);
+        n++;
+    }
+    CHECK(n >= 8, "seq_newer vectors missing");
+}
+
+static void test_streams(const char *doc)
+{
+    const char *cur = NULL, *o;
+    int n = 0;
+    while ((o = vec_next(doc, "streams", &cur))) {
+        size_t wl;
+        proto_rx_t rx;
+        int frames, errors;
+        uint8_t err = 0;
+        char name[128];
+        long want_frames = vec_int(o, "frames"), want_errors = vec_int(o, "errors");
+        vec_str(o, "name", name, sizeof name);
+        vec_str(o, "wire", hexbuf, sizeof hexbuf);
+        wl = vec_hex(hexbuf, b, sizeof b);
+        proto_rx_init(&rx);
+        feed(&rx, b, wl, &frames, &errors, &err);
+        CHECK(frames == want_frames && errors == want_errors, "stream '%s': %d frames %d errors, want %ld %ld", name,
+              frames, errors, want_frames, want_errors);
+        n++;
+    }
+    CHECK(n >= 4, "stream vectors missing");
+}
+
 static void test_edges(void)
 {
     proto_rx_t rx;
@@ -168,6 +204,8 @@ int main(int argc, char **argv)
     test_cobs(doc);
     test_frames(doc);
     test_invalid(doc);
+    test_seq_newer(doc);
+    test_streams(doc);
     test_edges();
     free(doc);
     printf("test_protocol: %d checks, %d failures\n", checks, failures);

@@ -28,6 +28,7 @@ msgs = [("hello seq 1", P.Message(1, 1)), ("arm seq 2", P.Message(2, 2)),
         ("stop seq 4", P.Message(4, 4)), ("config seq 5", P.Message(5, 5, cfg.pack())),
         ("get_telemetry seq 6", P.Message(6, 6)), ("ping seq 7 token 0xdeadbeef", P.Message(7, 7, h("efbeadde"))),
         ("ack of arm seq 2", P.Message(0x82, 2, h("02"))), ("nak set_pwm not armed seq 3", P.Message(0x83, 3, h("0307"))),
+        ("nak set_pwm stale seq 3", P.Message(0x83, 3, h("030d"))),
         ("pong seq 7", P.Message(0x85, 7, h("efbeadde") + h("10270000"))),
         ("info banner", P.Message(0x81, 0, h("010100000101ff0000") + P.Config().pack())),
         ("telemetry", P.Message(0x84, 9, P.TelemetryBody(1, 3, 100, -200, 7400, 123456, 0, 10, 1, 2, 3, 4, 5, 1).pack()))]
@@ -48,8 +49,28 @@ for inv in invalid:
     out = list(P.FrameDecoder().feed(h(inv["wire"])))
     assert len(out) == 1 and isinstance(out[0], P.ProtocolError), (inv, out)
     assert int(out[0].code) == inv["error"], (inv, out[0].code)
+# the SET_PWM freshness rule: seq newer than ref in int16 wrap-around order
+seq_order = [(2, 1, 1), (1, 1, 0), (1, 2, 0), (1, 65535, 1), (65535, 1, 0), (0x8000, 0, 0), (0x7FFF, 0, 1),
+             (0x8001, 0, 0), (0, 0x8001, 1), (300, 65000, 1), (65000, 300, 0), (1, 0, 1), (0, 65535, 1)]
+for s_, r_, n_ in seq_order:
+    assert P.seq_newer(s_, r_) == bool(n_), (s_, r_, n_)
+# byte streams: frames and discarded frames a receiver reports (empty frames between delimiters
+# are nothing at all: a sender may start every frame with 0x00)
+w1, w2 = h(frames[0]["wire"]), h(frames[2]["wire"])
+streams = [
+    {"name": "leading delimiter", "wire": ("00" + w1.hex()), "frames": 1, "errors": 0},
+    {"name": "every frame delimited on both sides", "wire": ("00" + w1.hex() + "00" + w2.hex()), "frames": 2, "errors": 0},
+    {"name": "a run of delimiters", "wire": "00" * 8 + w1.hex() + "00" * 8, "frames": 1, "errors": 0},
+    {"name": "noise then a delimited frame", "wire": "1337ab" + "00" + w2.hex(), "frames": 1, "errors": 1},
+    {"name": "noise glued to an undelimited frame", "wire": "1337ab" + w2.hex(), "frames": 0, "errors": 1},
+]
+for st in streams:
+    out = list(P.FrameDecoder().feed(h(st["wire"])))
+    assert sum(isinstance(o, bytes) for o in out) == st["frames"], st
+    assert sum(isinstance(o, P.ProtocolError) for o in out) == st["errors"], st
 doc = {"_comment": "Shared test vectors of protocol v1 (docs/protocol.md). Read by tests/link (Python) and firmware/test/test_protocol.c (C). Hex strings; 'wire' includes the trailing 00 delimiter.",
        "protocol_version": 1, "crc16_ccitt_false": crc,
-       "cobs": [{"decoded": d, "encoded": e} for d, e in cobs], "frames": frames, "invalid": invalid}
+       "cobs": [{"decoded": d, "encoded": e} for d, e in cobs], "frames": frames, "invalid": invalid,
+       "seq_newer": [{"seq": a, "ref": b, "newer": n} for a, b, n in seq_order], "streams": streams}
 json.dump(doc, open(os.path.join(ROOT, 'firmware/lib/protocol/test_vectors.json'), 'w'), indent=1)
 print("ok", len(frames))

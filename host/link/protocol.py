@@ -59,6 +59,7 @@ class ErrorCode(enum.IntEnum):
     RX_OVERFLOW = 10
     TX_OVERFLOW = 11
     FAILSAFE = 12
+    STALE = 13
 
 
 ERROR_TEXT: dict[int, str] = {
@@ -75,6 +76,7 @@ ERROR_TEXT: dict[int, str] = {
     10: "UART receive buffer overflowed",
     11: "transmit buffer full, a frame was dropped",
     12: "failsafe timeout expired, motors stopped",
+    13: "wheel command not newer than the last one applied (replayed or reordered)",
 }
 
 BOARDS = {0: "sim", 1: "uno", 2: "nanoatmega328", 3: "nanoatmega328old"}
@@ -293,6 +295,13 @@ _CRC_TABLE = _make_crc_table()
 
 def _crc_step(crc: int, b: int) -> int:
     return ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]
+
+
+def seq_newer(seq: int, ref: int) -> bool:
+    """True if ``seq`` is newer than ``ref`` in 16-bit wrap-around order (the firmware's
+    freshness rule for SET_PWM: ``(int16_t)(seq - ref) > 0``)."""
+    d = (seq - ref) & 0xFFFF
+    return 0 < d < 0x8000
 
 
 # ------------------------------------------------------------------------- messages

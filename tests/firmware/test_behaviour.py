@@ -297,3 +297,43 @@ def test_board_reset_is_noticed(backend):
     link.arm()
     _drive(backend, link, WheelDuty(0.5, 0.5), 0.05)
     assert backend.fw.motor_duty()[0] > 0.4
+
+
+def test_replayed_wheel_commands_are_rejected_and_never_hold_off_the_failsafe(backend):
+    """A bridge that buffers and re-sends old SET_PWM frames (issue 11 item 6): every replay is
+    answered NAK 13 (STALE) and counted, the motors keep the newest command, and replays alone
+    do not keep the robot driving past the failsafe. A host that restarts drives after ARM."""
+    link = backend.new_link()
+    link.connect()
+    link.arm()
+    old = []
+    for k in range(10):  # commands a bridge could have buffered
+        seq = link.send_duty(WheelDuty(0.8, -0.8))
+        old.append(P.set_pwm(seq, 204, -204))
+        backend.advance(0.02)
+    last = link.send_duty(WheelDuty(0.2, 0.2))
+    backend.advance(0.02)
+    for w in old:  # the bridge re-sends them all, in order, then the newest again
+        link._send(w)
+        backend.advance(0.01)
+    link._send(P.set_pwm(last, 255, 255))
+    backend.advance(0.02)
+    r, l = backend.fw.motor_duty()
+    assert abs(r - 0.2) <= Q and abs(l - 0.2) <= Q, (r, l)
+    tel = link.request_telemetry()
+    assert link.stats()["naks"].get("stale", 0) == 11
+    assert tel.state == FirmwareState.ARMED and tel.seq_applied == last
+    assert tel.error_counters["last_error"] == P.ErrorCode.STALE
+    # replays only, for longer than the failsafe: the motors stop at the failsafe
+    t_last = backend.clock.now_s()
+    while backend.clock.now_s() - t_last < 0.4:
+        link._send(old[int(backend.clock.now_s() * 100) % len(old)])
+        backend.advance(0.02)
+    assert backend.fw.motor_duty() == (0.0, 0.0)
+    assert link.request_telemetry().state == FirmwareState.FAILSAFE
+    # re-ARM opens a new window: the next command drives again
+    link.arm()
+    link.send_duty(WheelDuty(-0.4, 0.4))
+    backend.advance(0.02)
+    r, l = backend.fw.motor_duty()
+    assert abs(r + 0.4) <= Q and abs(l - 0.4) <= Q

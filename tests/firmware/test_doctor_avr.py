@@ -75,7 +75,7 @@ def test_doctor_reports_the_real_firmware_and_leaves_it_disarmed(built_firmware)
         assert r.returncode == 0, r.stdout + r.stderr
         assert r.stderr == "" and "FAIL" not in r.stdout
         port = _line(r, f"port {fw.port_url}")
-        assert port.startswith(f"ok    port {fw.port_url}: tde-robot firmware 1.0.0 on uno (L298N driver), protocol v1")
+        assert port.startswith(f"ok    port {fw.port_url}: tde-robot firmware 1.1.0 on uno (L298N driver), protocol v1")
         assert _line(r, "firmware state").startswith("ok    firmware state: DISARMED when the host connected; "
                                                       "DISARMED after STOP")
         volts = float(re.search(r"battery: (\d+\.\d+) V", _line(r, "battery")).group(1))
@@ -116,7 +116,7 @@ def test_ports_probe_reads_the_real_firmware_banner(built_firmware, monkeypatch,
         monkeypatch.setattr(list_ports, "comports", lambda *a, **k: [entry])
         assert main(["ports", "--probe", "--json"]) == 0
         (row,) = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-        assert row["firmware"] == "tde-robot firmware 1.0.0, protocol v1, board uno"
+        assert row["firmware"] == "tde-robot firmware 1.1.0, protocol v1, board uno"
         assert row["banner"]["state"] == "DISARMED" and "Uno" in row["board_guess"]
         assert _firmware_stopped(fw) == (FirmwareState.DISARMED, 0.0, 0.0)
     finally:

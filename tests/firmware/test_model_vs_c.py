@@ -62,9 +62,9 @@ class PyDriver:
         elif op == "batt":
             c.set_battery(int(arg))
         elif op == "state":
-            return "state %d %d %d %d %d %d %d %d %d %d" % (
+            return "state %d %d %d %d %d %d %d %d %d %d %d" % (
                 c.state, c.applied[0], c.applied[1], c.seq_applied, c.rx_ok, c.err_crc, c.err_frame,
-                c.err_rejected, c.err_overflow, c.failsafe_count)
+                c.err_rejected, c.err_overflow, c.failsafe_count, c.err_stale)
         elif op == "tx":
             out = ("tx " + self.tx.hex()).strip()
             self.tx.clear()

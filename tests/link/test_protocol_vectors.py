@@ -44,6 +44,23 @@ def test_invalid(v):
     assert int(out[0].code) == v["error"]
 
 
+@pytest.mark.parametrize("v", VECTORS["seq_newer"], ids=lambda v: f"{v['seq']}-vs-{v['ref']}")
+def test_seq_newer(v):
+    assert P.seq_newer(v["seq"], v["ref"]) == bool(v["newer"])
+
+
+@pytest.mark.parametrize("v", VECTORS["streams"], ids=lambda v: v["name"])
+def test_streams(v):
+    out = list(P.FrameDecoder().feed(bytes.fromhex(v["wire"])))
+    assert sum(isinstance(o, bytes) for o in out) == v["frames"]
+    assert sum(isinstance(o, P.ProtocolError) for o in out) == v["errors"]
+    # byte by byte, as the firmware receives it: the same
+    dec = P.FrameDecoder()
+    items = [i for i in (dec.push(b) for b in bytes.fromhex(v["wire"])) if i is not None]
+    assert sum(isinstance(o, bytes) for o in items) == v["frames"]
+    assert sum(isinstance(o, P.ProtocolError) for o in items) == v["errors"]
+
+
 def test_message_encoders_match_vectors():
     by_name = {v["name"]: bytes.fromhex(v["wire"]) for v in VECTORS["frames"]}
     assert P.hello(1) == by_name["hello seq 1"]

@@ -176,6 +176,11 @@ void fw_core_on_frame(fw_core_t *c, const uint8_t *p, uint8_t len, uint32_t now_
             send_nak(c, type, seq, PROTO_ERR_NOT_ARMED);
             return;
         }
+        if (!proto_seq_newer(seq, c->seq_fresh)) { /* replayed or reordered: not newer */
+            sat_inc(&c->err_stale);
+            send_nak(c, type, seq, PROTO_ERR_STALE);
+            return;
+        }
         c->target[FW_RIGHT] = clamp_limit(r, c->cfg.pwm_limit);
         c->target[FW_LEFT] = clamp_limit(l, c->cfg.pwm_limit);
         if (c->cfg.slew_per_s == 0) {
@@ -183,6 +188,7 @@ void fw_core_on_frame(fw_core_t *c, const uint8_t *p, uint8_t len, uint32_t now_
             c->applied[FW_LEFT] = c->target[FW_LEFT];
         }
         c->seq_applied = seq;
+        c->seq_fresh = seq;
         c->last_cmd_ms = now_ms;
         return;
     }
@@ -193,6 +199,7 @@ void fw_core_on_frame(fw_core_t *c, const uint8_t *p, uint8_t len, uint32_t now_
         }
         motors_off(c);
         c->state = FW_STATE_ARMED;
+        c->seq_fresh = seq; /* a new window: only SET_PWM sent after this ARM count */
         c->last_cmd_ms = now_ms;
         c->last_tick_ms = now_ms;
         send_ack(c, type, seq);

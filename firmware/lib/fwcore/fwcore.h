@@ -8,7 +8,10 @@
  * States (docs/protocol.md, "State machine"):
  *   DISARMED  boot state; motors off; SET_PWM rejected (NAK 7).
  *   ARMED     SET_PWM applied (clamped to pwm_limit, slewed); a valid SET_PWM must
- *             arrive within failsafe_ms or the state becomes FAILSAFE.
+ *             arrive within failsafe_ms or the state becomes FAILSAFE. Freshness: a SET_PWM
+ *             whose seq is not newer (int16 wrap-around difference <= 0) than the last one
+ *             applied, or than the ARM that opened the window, is rejected (NAK 13), so a
+ *             bridge that buffers and re-sends old frames cannot keep the robot driving.
  *   FAILSAFE  motors off at once (no slew); ARM needed to drive again.
  *   FAULT     motors off; entered at boot after a watchdog reset and when the battery
  *             stays below battery_min_mv for 500 ms; ARM refused (NAK 9); STOP clears
@@ -27,7 +30,7 @@ extern "C" {
 #endif
 
 #define FW_VERSION_MAJOR 1u
-#define FW_VERSION_MINOR 0u
+#define FW_VERSION_MINOR 1u
 #define FW_VERSION_PATCH 0u
 
 #define FW_PWM_MAX 255
@@ -54,6 +57,8 @@ typedef struct {
     uint8_t last_error;
     uint8_t low_batt;         /* battery below minimum since low_batt_since_ms */
     uint16_t seq_applied;
+    uint16_t seq_fresh;       /* SET_PWM must be newer than this: the last applied or the ARM seq */
+    uint16_t err_stale;       /* stale SET_PWM rejected (saturating; also counted in err_rejected) */
     uint16_t telem_seq;
     int16_t target[2];        /* requested duty after pwm_limit, counts (right, left) */
     int16_t applied[2];       /* duty driven now, after slew, counts */

@@ -39,7 +39,8 @@ extern "C" {
 /* ---- message types: host -> firmware (0x01..0x7F) ---- */
 #define MSG_HELLO 0x01u        /* body: none            -> INFO */
 #define MSG_ARM 0x02u          /* body: none            -> ACK | NAK */
-#define MSG_SET_PWM 0x03u      /* body: i16 right, i16 left (PWM counts, -255..255) -> nothing | NAK */
+#define MSG_SET_PWM 0x03u      /* body: i16 right, i16 left (PWM counts, -255..255) -> nothing | NAK;
+                                  seq must be newer than the last applied (or the ARM), else NAK 13 */
 #define MSG_STOP 0x04u         /* body: none            -> ACK (always succeeds) */
 #define MSG_CONFIG 0x05u       /* body: proto_config_t  -> ACK | NAK */
 #define MSG_GET_TELEMETRY 0x06u/* body: none            -> TELEMETRY */
@@ -76,7 +77,8 @@ extern "C" {
 #define PROTO_ERR_RX_OVERFLOW 10u /* UART receive ring overflowed: bytes lost */
 #define PROTO_ERR_TX_OVERFLOW 11u /* transmit ring full: an outgoing frame was dropped */
 #define PROTO_ERR_FAILSAFE 12u    /* failsafe timeout expired: motors stopped */
-#define PROTO_ERR_COUNT 13u
+#define PROTO_ERR_STALE 13u       /* SET_PWM whose seq is not newer than the last one applied */
+#define PROTO_ERR_COUNT 14u
 
 /* ---- firmware states (host.interfaces.FirmwareState) ---- */
 #define FW_STATE_DISARMED 0u
@@ -105,7 +107,7 @@ typedef struct {
     uint16_t rx_ok;           /* valid frames received (wraps) */
     uint16_t err_crc;         /* PROTO_ERR_CRC count (saturating) */
     uint16_t err_frame;       /* COBS/OVERSIZE/SHORT count (saturating) */
-    uint16_t err_rejected;    /* NAKs sent (saturating) */
+    uint16_t err_rejected;    /* NAKs sent (saturating), stale SET_PWM (NAK 13) included */
     uint16_t err_overflow;    /* RX + TX overflow count (saturating) */
     uint16_t failsafe_count;  /* times the failsafe fired (saturating) */
     uint8_t reset_cause;      /* MCUSR at boot: 1 PORF, 2 EXTRF, 4 BORF, 8 WDRF */
@@ -172,6 +174,13 @@ static inline void proto_put_u16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[
 static inline void proto_put_u32(uint8_t *p, uint32_t v)
 {
     p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
+}
+
+/* The freshness rule for SET_PWM (docs/protocol.md, "Sequence numbers"): 1 if `seq` is newer
+ * than `ref` in 16-bit wrap-around order, i.e. (int16_t)(seq - ref) > 0. */
+static inline uint8_t proto_seq_newer(uint16_t seq, uint16_t ref)
+{
+    return (int16_t)(uint16_t)(seq - ref) > 0;
 }
 
 /* Body encoders/decoders (body = bytes after the header). Return body length. */
