@@ -27,6 +27,7 @@ SUBCOMMANDS: dict[str, str] = {
     "replay": "replay",
     "ports": "ports",
     "doctor": "doctor",
+    "export": "export",
 }
 
 

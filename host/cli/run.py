@@ -46,6 +46,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run to Foxglove over its WebSocket protocol on HOST (default 127.0.0.1), PORT "
+                        "(docs/foxglove.md)")
     p.add_argument("--speed", type=float, metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
@@ -208,8 +211,12 @@ def _run(args: argparse.Namespace) -> int:
         from host.cli.live_view import check_view_address
 
         check_view_address(args.view)  # before the robot is armed
+    if args.foxglove:
+        from host.cli.foxglove_live import check_address
+
+        check_address(args.foxglove)
     if args.sim:
-        speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
+        speed = args.speed if args.speed is not None else (1.0 if args.view or args.foxglove else 0.0)
         if speed < 0:
             raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
@@ -338,6 +345,11 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name))
+    if args.foxglove:
+        from host.cli.foxglove_live import attach_foxglove
+        from host.trajectory import Trajectory
+
+        closers.append(attach_foxglove(args.foxglove, ends, loop, Trajectory(spec.trajectory)))
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
