@@ -28,6 +28,7 @@ SUBCOMMANDS: dict[str, str] = {
     "ports": "ports",
     "doctor": "doctor",
     "export": "export",
+    "init-bench": "init_bench",
 }
 
 

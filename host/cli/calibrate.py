@@ -18,6 +18,8 @@ def _add_json(p: argparse.ArgumentParser) -> None:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from host.cli.bench_options import add_bench_option
+
     p = sub.add_parser("calibrate", help="camera intrinsics, floor pose and marker colours (docs/calibration.md)")
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
@@ -26,15 +28,17 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     i.add_argument("images", nargs="*", metavar="IMAGES", help="board images (globs are expanded)")
     i.add_argument("--board", required=True, metavar="COLSxROWS", help="INNER corners, e.g. 9x6 for a 10x7-square board")
     i.add_argument("--square", required=True, type=float, metavar="METRES", help="square size in metres")
-    i.add_argument("-o", "--output", default="camera.yaml", help="ROS camera_info YAML to write (default camera.yaml)")
+    i.add_argument("-o", "--output", help="ROS camera_info YAML to write (default camera.yaml; with --bench: in its calibration folder)")
     i.add_argument("--camera", metavar="SPEC", help="collect views live from this camera instead of IMAGES")
     i.add_argument("--views", type=int, default=15, help="views to collect with --camera (default 15)")
     i.add_argument("--save-views", metavar="DIR", help="with --camera: also save the collected views here")
     _add_json(i)
+    add_bench_option(i)
 
     f = kinds.add_parser("floor", help="the floor's pose from a board lying on it or from measured floor points")
     f.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the board flat on the table")
-    f.add_argument("--calibration", required=True, metavar="CAMERA_YAML", help="intrinsics from 'host calibrate intrinsics'")
+    f.add_argument("--calibration", metavar="CAMERA_YAML",
+                   help="intrinsics from 'host calibrate intrinsics' (with --bench: its camera.yaml)")
     f.add_argument("--board", metavar="COLSxROWS", help="inner corners of the board on the floor")
     f.add_argument("--square", type=float, metavar="METRES", help="square size in metres")
     f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
@@ -42,14 +46,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
     f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
     f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
-    f.add_argument("-o", "--output", default="floor.yaml", help="floor pose YAML to write (default floor.yaml)")
+    f.add_argument("-o", "--output", help="floor pose YAML to write (default floor.yaml; with --bench: in its calibration folder)")
     _add_json(f)
+    add_bench_option(f)
 
     c = kinds.add_parser("colour", help="HSV bounds of the marker patches")
     c.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the marker (or use --camera)")
     c.add_argument("--camera", metavar="SPEC", help="grab the frame live, exposure and white balance locked")
     c.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
-    c.add_argument("--markers", required=True, metavar="MARKER_YAML", help="marker file to update (geometry + bounds)")
+    c.add_argument("--markers", metavar="MARKER_YAML",
+                   help="marker file to update (geometry + bounds; with --bench: its markers.yaml)")
     c.add_argument("--robot", default=None, help="robot name in the marker file (default: the first)")
     c.add_argument("--front", metavar="X,Y,W,H", help="pixel region inside the front patch")
     c.add_argument("--rear", metavar="X,Y,W,H", help="pixel region inside the rear patch")
@@ -58,6 +64,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (needed with --at)")
     c.add_argument("-o", "--output", help="marker file to write (default: overwrite --markers)")
     _add_json(c)
+    add_bench_option(c)
 
     from host.cli import calibrate_motor
 
@@ -68,8 +75,37 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from host.cli import calibrate_motor
 
+    _with_bench(args)
     return {"intrinsics": _intrinsics, "floor": _floor, "colour": _colour,
             "motor": calibrate_motor.run}[args.kind](args)
+
+
+def _with_bench(args: argparse.Namespace) -> None:
+    """``--bench DIR``: the camera (and port) from bench.yaml, and the files read and written
+    in its calibration folder, wherever the command line left them out."""
+    from host.cli import CliError
+    from host.cli.bench_options import apply_bench
+
+    options = {"camera": "camera"}
+    if args.kind == "motor":
+        options.update(port="port", baud="baud", calibration="calibration", scenario="scenario")
+    _, cal = apply_bench(args, options)
+    files = {"intrinsics": {"output": "camera.yaml"},
+             "floor": {"calibration": "camera.yaml", "output": "floor.yaml"},
+             "colour": {"markers": "markers.yaml", "calibration": "camera.yaml", "floor": "floor.yaml"},
+             "motor": {"output": "motor.yaml"}}[args.kind]
+    for option, name in files.items():
+        if cal is not None and getattr(args, option, None) is None:
+            setattr(args, option, str(cal / name))
+    defaults = {"intrinsics": {"output": "camera.yaml"}, "floor": {"output": "floor.yaml"},
+                "motor": {"output": "motor.yaml", "calibration": ".", "scenario": "bench"}}.get(args.kind, {})
+    for option, value in defaults.items():
+        if getattr(args, option, None) is None:
+            setattr(args, option, value)
+    if args.kind == "floor" and args.calibration is None:
+        raise CliError("give --calibration CAMERA_YAML (the intrinsics), or --bench DIR")
+    if args.kind == "colour" and args.markers is None:
+        raise CliError("give --markers MARKER_YAML (the marker file to update), or --bench DIR")
 
 
 def _emit(args: argparse.Namespace, summary: dict, lines: list[str]) -> None:

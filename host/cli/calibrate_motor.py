@@ -17,15 +17,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", action="store_true", help="run the step tests on the simulated robot")
     p.add_argument("--camera", help="bench camera (device index, file or URL)")
     p.add_argument("--port", help="bench link (serial device or socket:// URL)")
-    p.add_argument("--calibration", default=".", metavar="DIR",
-                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run)")
+    p.add_argument("--calibration", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run; default .)")
     p.add_argument("--yes", action="store_true", help="bench: start the step tests without asking")
-    p.add_argument("--scenario", default="bench", help="scenario for the robot profile and sim (default bench)")
+    p.add_argument("--scenario", help="scenario for the robot profile and sim (default bench)")
     p.add_argument("--feedback", choices=("vision", "state"), default="vision", help="sim: poses from the camera or the plant")
     p.add_argument("--duties", help="comma-separated duties to step through (default 0.45..1.0)")
-    p.add_argument("-o", "--output", default="motor.yaml", help="motor file to write (default motor.yaml)")
+    p.add_argument("-o", "--output", help="motor file to write (default motor.yaml; with --bench: in its calibration folder)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(p)
 
 
 def run(args: argparse.Namespace) -> int:

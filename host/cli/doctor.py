@@ -2,6 +2,7 @@
 
     host doctor --camera 0 --port /dev/ttyUSB0 --calibration bench
     host doctor --port socket://192.168.1.50:23 --json
+    host doctor --bench bench        # camera, port and calibration from bench/bench.yaml
     host doctor                      # the serial ports, and calibration files in . if there are any
 
 Each line is ``ok|warn|FAIL  <what>: <finding>[ — fix: <what to do>]``. The camera is read for
@@ -21,7 +22,7 @@ import json
 from host.cli.doctor_checks import FAIL, Finding
 
 NEXT_STEP = ("pass what to check: --camera SPEC (device index, video file, image folder or URL), "
-             "--port PORT (host ports lists them), --calibration DIR")
+             "--port PORT (host ports lists them), --calibration DIR, or --bench DIR (host init-bench)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -30,6 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--port", metavar="PORT", help="serial device or pyserial URL (socket://HOST:PORT)")
     p.add_argument("--calibration", metavar="DIR", help="folder with camera.yaml, floor.yaml, markers.yaml "
                                                          "[, motor.yaml, capture.yaml]")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(p)
     p.add_argument("--seconds", type=float, default=1.5, metavar="S",
                    help="how long to read the camera to measure its frame rate (default 1.5)")
     p.add_argument("--json", action="store_true",
@@ -45,8 +49,10 @@ def format_finding(f: Finding) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from host.cli import CliError
+    from host.cli.bench_options import apply_bench
     from host.cli.doctor_checks import run_checks
 
+    apply_bench(args, {"camera": "camera", "port": "port", "baud": "baud", "calibration": "calibration"})
     if args.seconds <= 0:
         raise CliError("--seconds must be positive")
     for option in ("camera", "port", "calibration"):

@@ -26,7 +26,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
     where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
     where.add_argument("--port", help="bench link: serial device or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--scenario", default="bench", help="scenario name or .yaml path (default: bench)")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(where)
+    p.add_argument("--scenario", help="scenario name or .yaml path (default: bench)")
     p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
     p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
@@ -37,8 +40,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm (and re-arm) without asking (bench)")
-    p.add_argument("--calibration", default=".", metavar="DIR",
-                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml]")
+    p.add_argument("--calibration", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml] "
+                        "(default: .)")
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
@@ -114,8 +118,19 @@ class _StopOnSignals:
             signal.signal(s, handler)
 
 
+# bench.yaml key → host run option (host/bench_profile.py)
+BENCH_OPTIONS = {"camera": "camera", "port": "port", "baud": "baud", "calibration": "calibration",
+                 "motor": "motor", "scenario": "scenario", "controller": "controller", "view": "view",
+                 "foxglove": "foxglove"}
+
+
 def run(args: argparse.Namespace) -> int:
+    from host.cli.bench_options import apply_bench
+
     _sigterm_as_interrupt()
+    if args.bench and args.sim:
+        raise CliError("--bench is the bench's profile: drop --sim (or --bench)")
+    apply_bench(args, BENCH_OPTIONS, {"scenario": "bench", "calibration": "."})
     if args.sim:
         if args.camera or args.port:
             raise CliError("--sim replaces --camera and --port: give one or the other")
