@@ -15,6 +15,7 @@ TARGETS = {
     "link": "commands per second, round-trip time and command-to-PWM latency in simavr",
     "sim": "real-time factor and host latency of the vision-in-the-loop sim",
     "view": "cost of the live view: real-time factor and host latency with a client watching, vs without",
+    "foxglove": "cost of --foxglove: real-time factor and host latency with a client subscribed, vs without",
 }
 
 
