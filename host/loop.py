@@ -91,6 +91,7 @@ class LoopConfig:
     resume_after_frames: int = 5  # good measurements in a row before moving again
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     telemetry_timeout_s: float = 0.2  # no telemetry this long → the link is lost (hold, report)
+    settling_band_m: float = 0.02  # host.metrics: settling time and the transient/steady split
 
 
 class ControlLoop:
@@ -170,7 +171,7 @@ class ControlLoop:
         wall = time.perf_counter() - wall0
         table = np.frombuffer(self._rows, dtype=float).reshape(-1, len(STEP_COLUMNS))
         cols = {name: table[:, i] for i, name in enumerate(STEP_COLUMNS)}
-        summary = summarise(cols, cfg.settle_s)
+        summary = summarise(cols, cfg.settle_s, cfg.settling_band_m)
         summary.update(timing_summary(cols, self.host_ms, self.tick_times, cfg.period_s))
         summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if len(table) else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")

@@ -32,13 +32,14 @@ class Scenario:
     feedback: str  # "state" or "vision"
     control_period_s: float  # T_s = the paper's L
     duration_s: float
-    settle_s: float  # metrics are taken after this time (the transient is excluded)
+    settle_s: float  # the *_after_settle metrics are taken after this time (the transient is excluded)
     trajectory: TrajectoryConfig
     arena: Arena | None = None
     estimator: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides (vision feedback)
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     max_speed_m_s: float | None = None  # estimated speed above this → motors stopped
     sim: dict[str, Any] = field(default_factory=dict)
+    settling_band_m: float = 0.02  # settling_time_s: the error stays within this from then on (host.metrics)
 
     def __post_init__(self) -> None:
         if self.control_period_s <= 0 or self.duration_s <= 0:

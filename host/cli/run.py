@@ -251,7 +251,8 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
         run_log.event(0.0, "warning: " + msg)
     loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
-                                  max_speed_m_s=scenario.max_speed_m_s or 1e9),
+                                  max_speed_m_s=scenario.max_speed_m_s or 1e9,
+                                  settling_band_m=scenario.settling_band_m),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(spec.controller, profile.geometry, gains, period),
                        Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,
