@@ -225,6 +225,7 @@ class ScenarioFile(_Model):
     latency_budget_ms: Annotated[float, Field(gt=0, le=1e4)] | None = None
     max_speed_m_s: Annotated[float, Field(gt=0, le=100)] | None = None
     sim: SimSection = SimSection()
+    settling_band_m: Annotated[float, Field(gt=0, le=10)] = 0.02  # host.metrics: settling time
 
     @model_validator(mode="after")
     def _between_keys(self) -> "ScenarioFile":

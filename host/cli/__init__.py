@@ -35,6 +35,8 @@ SUBCOMMANDS: dict[str, str] = {
     "replay": "replay",
     "ports": "ports",
     "doctor": "doctor",
+    "export": "export",
+    "init-bench": "init_bench",
 }
 
 
@@ -144,7 +146,8 @@ def calibration_file(args: argparse.Namespace, name: str, needed_for: str = "") 
     if folder is not None:
         return Path(folder) / name
     if needed_for:
-        raise CliError(f"{needed_for} needs --{option} FILE or --calibration DIR")
+        bench = ", --calibration DIR or --bench DIR" if hasattr(args, "bench") else " or --calibration DIR"
+        raise CliError(f"{needed_for} needs --{option} FILE{bench}")
     return None
 
 

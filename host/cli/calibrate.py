@@ -21,6 +21,8 @@ def _add_json(p: argparse.ArgumentParser) -> None:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from host.cli.bench_options import add_bench_option
+
     p = sub.add_parser("calibrate", help="make the calibration files: camera lens, floor, marker colours, motor")
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
@@ -29,15 +31,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     i.add_argument("images", nargs="*", metavar="IMAGES", help="board images (globs are expanded)")
     i.add_argument("--board", required=True, metavar="COLSxROWS", help="INNER corners, e.g. 9x6 for a 10x7-square board")
     i.add_argument("--square", required=True, type=positive(10.0, "m"), metavar="METRES", help="square size in metres")
-    i.add_argument("-o", "--output", default="camera.yaml", help="ROS camera_info YAML to write (default camera.yaml)")
+    i.add_argument("-o", "--output", help="ROS camera_info YAML to write (default camera.yaml; with --bench: in its calibration folder)")
     i.add_argument("--camera", metavar="SPEC", help="collect views live from this camera instead of IMAGES")
     i.add_argument("--views", type=count(3, 1000), default=15, help="views to collect with --camera (default 15)")
     i.add_argument("--save-views", metavar="DIR", help="with --camera: also save the collected views here")
     _add_json(i)
+    add_bench_option(i)
 
     f = kinds.add_parser("floor", help="the floor's pose from a board lying on it or from measured floor points")
     f.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the board flat on the table")
-    add_calibration_options(f, ["camera.yaml"])
+    add_calibration_options(f, ["camera.yaml"])  # (with --bench: its calibration folder)
     f.add_argument("--board", metavar="COLSxROWS", help="inner corners of the board on the floor")
     f.add_argument("--square", type=positive(10.0, "m"), metavar="METRES", help="square size in metres")
     f.add_argument("--origin", default="0,0", metavar="X,Y", help="floor coordinates (m) of the board's first corner")
@@ -45,9 +48,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
     f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
     f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
-    f.add_argument("-o", "--output", help="floor pose YAML to write (default: DIR/floor.yaml with --calibration DIR, "
-                                          "else floor.yaml)")
+    f.add_argument("-o", "--output", help="floor pose YAML to write (default: DIR/floor.yaml with --calibration DIR "
+                                          "or --bench, else floor.yaml)")
     _add_json(f)
+    add_bench_option(f)
 
     c = kinds.add_parser("colour", help="HSV bounds of the marker patches")
     c.add_argument("image", nargs="?", metavar="IMAGE", help="frame with the marker (or use --camera)")
@@ -61,6 +65,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("-o", "--output", help="marker file to write, the input's comments kept (default: a new file "
                                           "beside the marker file, <name>-calibrated.yaml)")
     _add_json(c)
+    add_bench_option(c)
 
     from host.cli import calibrate_motor
 
@@ -71,8 +76,31 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from host.cli import calibrate_motor
 
+    _with_bench(args)
     return {"intrinsics": _intrinsics, "floor": _floor, "colour": _colour,
             "motor": calibrate_motor.run}[args.kind](args)
+
+
+def _with_bench(args: argparse.Namespace) -> None:
+    """``--bench DIR``: the camera (and port) from bench.yaml, and the files read and written
+    in its calibration folder, wherever the command line left them out."""
+    from host.cli.bench_options import apply_bench
+
+    options = {"camera": "camera"}
+    if args.kind == "motor":
+        options.update(port="port", baud="baud", calibration="calibration", scenario="scenario")
+    _, cal = apply_bench(args, options)
+    # the profile's calibration folder stands for --calibration DIR (files read there, outputs
+    # written there; an output that exists still needs --force)
+    if cal is not None and getattr(args, "calibration", None) is None:
+        args.calibration = str(cal)
+    if cal is not None and args.kind == "intrinsics" and args.output is None:
+        args.output = str(cal / "camera.yaml")
+    defaults = {"intrinsics": {"output": "camera.yaml"},
+                "motor": {"scenario": "bench", "calibration": "."}}.get(args.kind, {})
+    for option, value in defaults.items():
+        if getattr(args, option, None) is None:
+            setattr(args, option, value)
 
 
 def _emit(args: argparse.Namespace, summary: dict, lines: list[str]) -> None:

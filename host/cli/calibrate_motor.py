@@ -22,14 +22,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", metavar="DIR",
                    help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run)")
     p.add_argument("--yes", action="store_true", help="bench: start the step tests without asking")
-    p.add_argument("--scenario", default="bench", help="scenario for the robot profile and sim (default bench)")
+    p.add_argument("--scenario", help="scenario for the robot profile and sim (default bench)")
     p.add_argument("--feedback", choices=("vision", "state"), default="vision", help="sim: poses from the camera or the plant")
     p.add_argument("--duties", help="comma-separated duties to step through (default 0.45..1.0)")
-    p.add_argument("-o", "--output", help="motor file to write (default: DIR/motor.yaml with --calibration DIR, "
-                                          "else motor.yaml here)")
+    p.add_argument("-o", "--output", help="motor file to write (default: DIR/motor.yaml with --calibration DIR "
+                                          "or --bench, else motor.yaml here)")
     p.add_argument("--force", action="store_true", help="replace the output file if it exists")
     p.add_argument("--seed", type=count(0, 2**32 - 1), default=0)
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,8 +48,6 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.sim and not (args.camera and args.port):
         raise CliError("give --camera and --port (the bench), or --sim")
-    if not args.sim and not args.calibration:
-        raise CliError("the bench needs --calibration DIR (camera.yaml, floor.yaml, markers.yaml)")
     output = Path(args.output) if args.output else (Path(args.calibration) / "motor.yaml" if args.calibration
                                                       else Path("motor.yaml"))
     refuse_overwrite(output, args.force)  # before the robot moves

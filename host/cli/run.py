@@ -29,7 +29,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
     where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
     where.add_argument("--port", help="bench link: serial device or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--scenario", default="bench", help="scenario name or .yaml path (default: bench)")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(where)
+    p.add_argument("--scenario", help="scenario name or .yaml path (default: bench)")
     p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
     p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
@@ -43,8 +46,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace the run already in --log DIR")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm (and re-arm) without asking (bench)")
-    p.add_argument("--calibration", default=".", metavar="DIR",
-                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml]")
+    p.add_argument("--calibration", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml] "
+                        "(default: .)")
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
@@ -52,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run to Foxglove over its WebSocket protocol on HOST (default 127.0.0.1), PORT "
+                        "(docs/foxglove.md)")
     p.add_argument("--speed", type=speed_factor, metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
@@ -117,8 +124,19 @@ class _StopOnSignals:
             signal.signal(s, handler)
 
 
+# bench.yaml key → host run option (host/bench_profile.py)
+BENCH_OPTIONS = {"camera": "camera", "port": "port", "baud": "baud", "calibration": "calibration",
+                 "motor": "motor", "scenario": "scenario", "controller": "controller", "view": "view",
+                 "foxglove": "foxglove"}
+
+
 def run(args: argparse.Namespace) -> int:
+    from host.cli.bench_options import apply_bench
+
     _sigterm_as_interrupt()
+    if args.bench and args.sim:
+        raise CliError("--bench is the bench's profile: drop --sim (or --bench)")
+    apply_bench(args, BENCH_OPTIONS, {"scenario": "bench", "calibration": "."})
     if args.sim:
         if args.camera or args.port:
             raise CliError("--sim replaces --camera and --port: give one or the other")
@@ -242,8 +260,12 @@ def _run(args: argparse.Namespace) -> int:
         from host.cli.live_view import check_view_address
 
         check_view_address(args.view)  # before the robot is armed
+    if args.foxglove:
+        from host.cli.foxglove_live import check_address
+
+        check_address(args.foxglove)
     if args.sim:
-        speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
+        speed = args.speed if args.speed is not None else (1.0 if args.view or args.foxglove else 0.0)
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
@@ -305,7 +327,8 @@ def _drive_logged(spec: RunSpec, ends, folder: Path, run_log, trajectory, attach
         run_log.event(0.0, "warning: " + msg)
     loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
-                                  max_speed_m_s=scenario.max_speed_m_s or 1e9),
+                                  max_speed_m_s=scenario.max_speed_m_s or 1e9,
+                                  settling_band_m=scenario.settling_band_m),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(spec.controller, profile.geometry, gains, period),
                        Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,
@@ -392,6 +415,11 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name))
+    if args.foxglove:
+        from host.cli.foxglove_live import attach_foxglove
+        from host.trajectory import Trajectory
+
+        closers.append(attach_foxglove(args.foxglove, ends, loop, Trajectory(spec.trajectory)))
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
