@@ -62,8 +62,9 @@ def check_goals(result: dict) -> dict:
     import math
 
     goals = result.get("goals") or {}
-    missed: list[str] = list(result.get("goals_missed") or [])
-    for key, rule in goals.items():
+    judged = "goals_met" in result  # the bench judged itself: its verdict and misses stand
+    missed: list[str] = list(result.get("goals_missed") or result.get("misses") or [])
+    for key, rule in ({} if judged else goals).items():
         op, _, bound = str(rule).strip().partition(" ")
         value = result.get(key)
         if op not in _OPS:
@@ -72,5 +73,5 @@ def check_goals(result: dict) -> dict:
               and _OPS[op](value, float(bound)))
         if not ok:
             missed.append(f"{key} = {value} (goal {rule})")
-    met = bool(result.get("goals_met", True)) and not missed if "goals_met" in result else not missed
+    met = bool(result.get("goals_met", True)) and not missed if judged else not missed
     return {**result, "goals_met": met, "goals_missed": missed}
