@@ -114,7 +114,12 @@ def test_calibrate_colour_reads_and_writes_the_profiles_calibration_folder(tmp_p
     r = host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0.1,0.05,0.3", "--bench", str(bench),
              "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.strip().splitlines()[-1]) and markers.read_text() != before
+    # a new file beside the profile's marker file (nothing is replaced without --force)
+    out = json.loads(r.stdout.strip().splitlines()[-1])["output"]
+    assert out == str(bench / "cal" / "markers-calibrated.yaml") and markers.read_text() == before
+    r = host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0.1,0.05,0.3", "--bench", str(bench),
+             "-o", str(markers), "--force", "--json")
+    assert r.returncode == 0 and markers.read_text() != before, r.stderr
     r = host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0.1,0.05,0.3")
     assert r.returncode == 2 and "--markers" in r.stderr and "--bench" in r.stderr
 
