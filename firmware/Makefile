@@ -122,16 +122,17 @@ $(HARNESS): sim/harness.c Makefile
 
 # ---- host-compiled tests -------------------------------------------------------------------
 LIB_SRCS := lib/protocol/protocol.c lib/fwcore/fwcore.c
+HOST_PORT := test/host_port.c   # the host implementation of lib/fwcore/fw_port.h
 host-tools: $(TESTS) $(DRIVER)
 $(BUILD)/test_protocol: test/test_protocol.c test/vectors.h lib/protocol/protocol.c lib/protocol/protocol.h
 	@mkdir -p $(@D)
 	$(HOST_CC) $(HOST_CFLAGS) -fsanitize=address,undefined $< lib/protocol/protocol.c -o $@
-$(BUILD)/test_fwcore: test/test_fwcore.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+$(BUILD)/test_fwcore: test/test_fwcore.c $(LIB_SRCS) $(HOST_PORT) test/host_port.h $(wildcard lib/*/*.h)
 	@mkdir -p $(@D)
-	$(HOST_CC) $(HOST_CFLAGS) -fsanitize=address,undefined $< $(LIB_SRCS) -o $@
-$(DRIVER): test/fwcore_driver.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+	$(HOST_CC) $(HOST_CFLAGS) -Itest -fsanitize=address,undefined $< $(LIB_SRCS) $(HOST_PORT) -o $@
+$(DRIVER): test/fwcore_driver.c $(LIB_SRCS) $(HOST_PORT) test/host_port.h $(wildcard lib/*/*.h)
 	@mkdir -p $(@D)
-	$(HOST_CC) $(HOST_CFLAGS) $< $(LIB_SRCS) -o $@
+	$(HOST_CC) $(HOST_CFLAGS) -Itest $< $(LIB_SRCS) $(HOST_PORT) -o $@
 
 test: $(TESTS)
 	$(BUILD)/test_protocol lib/protocol/test_vectors.json
@@ -139,10 +140,10 @@ test: $(TESTS)
 
 # ---- fuzzer (clang libFuzzer + ASan + UBSan) -----------------------------------------------
 FUZZER := $(BUILD)/fuzz_decoder
-$(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(wildcard lib/*/*.h)
+$(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(HOST_PORT) test/host_port.h $(wildcard lib/*/*.h)
 	@mkdir -p $(@D)
 	clang -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
-	      -Ilib/protocol -Ilib/fwcore -Iinclude $< $(LIB_SRCS) -o $@
+	      -Ilib/protocol -Ilib/fwcore -Iinclude -Itest $< $(LIB_SRCS) $(HOST_PORT) -o $@
 fuzz: $(FUZZER)
 	@$(PYTHON) tools/fuzz_seeds.py lib/protocol/test_vectors.json $(BUILD)/fuzz-corpus
 	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus

@@ -18,6 +18,7 @@
 #include <avr/wdt.h>
 
 #include "config.h"
+#include "fw_port.h"
 #include "fwcore.h"
 #include "protocol.h"
 
@@ -70,6 +71,7 @@ ISR(USART_UDRE_vect)
     tx_tail = (uint8_t)((t + 1u) & (FW_TX_RING - 1u));
 }
 
+/* fw_port.h: the transmit half of the HAL */
 extern "C" uint8_t fw_port_tx(const uint8_t *wire, uint8_t len)
 {
     uint8_t h = tx_head;
@@ -183,6 +185,12 @@ extern "C" void fw_early_init(void)
     wdt_disable(); /* a watchdog reset leaves the watchdog running at 16 ms */
 }
 
+/* fw_port.h: the reset cause saved by fw_early_init */
+extern "C" uint8_t fw_port_reset_cause(void)
+{
+    return reset_cause;
+}
+
 /* ---- battery ADC (polled) ---- */
 static uint16_t batt_mv;
 
@@ -213,7 +221,7 @@ void setup(void)
     ADMUX = _BV(REFS0) | FW_BATT_ADC_CHANNEL;
     ADCSRA |= _BV(ADEN) | _BV(ADSC);
     uart_init();
-    fw_core_init(&core, FW_BOARD, FW_DRIVER, reset_cause, millis());
+    fw_core_init(&core, FW_BOARD, FW_DRIVER, fw_port_reset_cause(), millis());
     proto_rx_init(&rx);
     outputs_update();
 #if FW_WATCHDOG

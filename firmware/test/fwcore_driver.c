@@ -11,20 +11,13 @@
 #include <stdlib.h>
 #include <string.h>
 #include "fwcore.h"
+#include "host_port.h"
 
 static fw_core_t core;
 static proto_rx_t rx;
 static uint32_t now;
-static uint8_t txbuf[65536];
-static size_t txlen;
-
-uint8_t fw_port_tx(const uint8_t *wire, uint8_t len)
-{
-    if (txlen + len > sizeof txbuf) return 0;
-    memcpy(txbuf + txlen, wire, len);
-    txlen += len;
-    return 1;
-}
+#define txbuf host_port_txbuf
+#define txlen host_port_txlen
 
 int main(void)
 {
@@ -33,7 +26,8 @@ int main(void)
     proto_rx_init(&rx);
     while (fgets(line, sizeof line, stdin)) {
         if (!strncmp(line, "init ", 5)) {
-            fw_core_init(&core, 0, 0, (uint8_t)atoi(line + 5), now);
+            host_port_cause = (uint8_t)atoi(line + 5);
+            fw_core_init(&core, 0, 0, fw_port_reset_cause(), now);
             proto_rx_init(&rx);
         } else if (!strncmp(line, "t ", 2)) {
             uint32_t t = (uint32_t)strtoul(line + 2, NULL, 10);

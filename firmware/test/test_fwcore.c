@@ -2,21 +2,15 @@
 #include <stdio.h>
 #include <string.h>
 #include "fwcore.h"
+#include "host_port.h"
 
 static int failures, checks;
 #define CHECK(cond, ...) do { checks++; if (!(cond)) { failures++; fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__); fprintf(stderr, __VA_ARGS__); fprintf(stderr, "\n"); } } while (0)
 
-/* capture of transmitted frames */
-static uint8_t txlog[4096];
-static size_t txlen;
-static int tx_full;
-uint8_t fw_port_tx(const uint8_t *wire, uint8_t len)
-{
-    if (tx_full || txlen + len > sizeof txlog) return 0;
-    memcpy(txlog + txlen, wire, len);
-    txlen += len;
-    return 1;
-}
+/* transmitted frames: the host port's capture buffer (test/host_port.c) */
+#define txlog host_port_txbuf
+#define txlen host_port_txlen
+#define tx_full host_port_tx_full
 
 /* decode the captured frames; count those of `type` (and the last NAK code) */
 static int count_tx(uint8_t type, uint8_t *nak_code)
@@ -68,7 +62,8 @@ static void reset(uint8_t cause)
     now = 1000;
     txlen = 0;
     tx_full = 0;
-    fw_core_init(&c, 0, 0, cause, now);
+    host_port_cause = cause;
+    fw_core_init(&c, 0, 0, fw_port_reset_cause(), now);
 }
 
 int main(void)

@@ -3,7 +3,8 @@
  *
  * Compiled into the AVR firmware (firmware/src/main.cpp supplies the UART, the
  * motor outputs and the clock) and into host programs (unit tests, the fuzzer and
- * the state-machine driver that the Python model is checked against).
+ * the state-machine driver that the Python model is checked against). What it needs
+ * from the platform is declared in fw_port.h.
  *
  * States (docs/protocol.md, "State machine"):
  *   DISARMED  boot state; motors off; SET_PWM rejected (NAK 7).
@@ -23,6 +24,7 @@
 #define FWCORE_H
 
 #include <stdint.h>
+#include "fw_port.h"
 #include "protocol.h"
 
 #ifdef __cplusplus
@@ -68,9 +70,7 @@ typedef struct {
     uint32_t last_cmd_ms, last_tick_ms, last_telem_ms, low_batt_since_ms;
 } fw_core_t;
 
-/* Supplied by the platform: queue one complete wire frame; return 1 if queued,
- * 0 if there was no room (counted as PROTO_ERR_TX_OVERFLOW). Must not block. */
-uint8_t fw_port_tx(const uint8_t *wire, uint8_t len);
+/* The platform (fw_port.h) supplies fw_port_tx() and fw_port_reset_cause(). */
 
 void fw_core_init(fw_core_t *c, uint8_t board, uint8_t driver, uint8_t reset_cause, uint32_t now_ms);
 /* Sends INFO with seq 0: the banner the host waits for after opening the port. */
