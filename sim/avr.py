@@ -82,7 +82,13 @@ class _LockstepTransport:
     def write(self, data: bytes) -> int:
         if self.closed:
             raise OSError("transport closed")
-        self._sock.sendall(data)
+        try:
+            self._sock.sendall(data)
+        except socket.timeout:
+            # the harness buffers 8 KiB and the socket some more; beyond that a lockstep host
+            # must let the clock run (the UART drains at the firmware's baud rate)
+            raise AvrError(f"the host wrote {self.written + len(data)} bytes ahead of the simulated UART "
+                           "and the socket is full: advance the clock between writes") from None
         self.written += len(data)
         return len(data)
 

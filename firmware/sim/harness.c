@@ -2,12 +2,26 @@
  * harness.c -- runs the real firmware .elf in simavr (ATmega328P, 16 MHz) for CI and the sim.
  *
  *   simavr-harness FIRMWARE.elf [--port N] [--free] [--realtime] [--adc0 MV]
+ *   simavr-harness --boot BOOTLOADER.hex [FIRMWARE.elf] --dtr-reset --free --realtime [--port N]
  *
  * UART0 is bridged to a TCP server on 127.0.0.1 (pyserial "socket://127.0.0.1:N"); the port
  * (ephemeral with --port 0, the default) is printed on stdout as "port N". One client at a
  * time; a new connection replaces the old one (host restarts and reconnects). Bytes from the
  * client enter the simulated UART at the simulated baud rate (simavr's receive FIFO, with
  * flow control), so the wire is as fast as a real 115200 baud line in simulated time.
+ *
+ * Bootloader (--boot HEX): the .hex (Optiboot, or the old Nano's ATmegaBOOT) is loaded where it
+ * lives (the boot section, 0x7E00 / 0x7800) and the reset vector points there, as the BOOTRST
+ * fuse of an Uno does; the application flash is erased (0xFF) unless an .elf is given too.
+ * The bootloader writes the flash itself (SPM) when avrdude programs it over the TCP port.
+ * --dtr-reset: every new client connection is an external reset (MCUSR.EXTRF), as opening a
+ * USB serial port pulses DTR on an Uno: that is what starts the bootloader for avrdude
+ * ("-P net:127.0.0.1:N") and for the host (socket://127.0.0.1:N).
+ *
+ * Back-pressure (lockstep): the harness buffers PENDING_SIZE bytes from the client; when the
+ * host is further ahead of the simulated UART than that, "run" does not wait for bytes that do
+ * not fit: the rest stays in the socket (TCP back-pressure) and is read while the UART drains,
+ * in the same order and at the same simulated instants, so the run stays deterministic.
  *
  * Control channel: line commands on stdin, one reply line each on stdout.
  *   run C N [P] lockstep: wait until the client whose local port is P (if given) is the
@@ -47,6 +61,7 @@
 
 #include <sim_avr.h>
 #include <sim_elf.h>
+#include <sim_hex.h>
 #include <sim_io.h>
 #include <sim_irq.h>
 #include <avr_uart.h>
@@ -73,6 +88,9 @@ static int uart_xoff;
 static long long conn_rx_total, conn_tx_total, dropped;
 static int conns, resets, crashed, ext_resets;
 static int client_port; /* peer port of the current client: identifies the connection */
+static int dtr_reset;   /* --dtr-reset: a new connection resets the AVR (USB serial DTR) */
+static long long run_need = -1; /* lockstep: bytes the host wrote before the current "run" */
+static double wall_s(void);
 static uint64_t last_delim_cycle, last_raise_time;
 static int delim_open;
 static uint32_t lat[LAT_MAX];
@@ -162,6 +180,11 @@ static void accept_client(void)
     pend_len = 0;
     out_len = 0;
     conns++;
+    if (dtr_reset) { /* opening the port pulses DTR: external reset, the bootloader runs */
+        avr_reset(avr);
+        avr->data[0x54] |= 0x02; /* MCUSR.EXTRF */
+        ext_resets++;
+    }
 }
 
 /* read what the client sent, as far as the pending buffer has room */
@@ -213,16 +236,37 @@ static void check_rx(void)
     }
 }
 
+/* back-pressure: the host wrote `need` bytes before this step but only PENDING_SIZE fit; read
+ * more as the UART drains. When the buffer ran empty, the next bytes must be read before the
+ * UART could take them (they are on their way: the host wrote them before sending "run"). */
+static void refill(long long need)
+{
+    double t0 = wall_s();
+    read_client();
+    while (pend_len == 0 && client_fd >= 0 && conn_rx_total < need) {
+        struct pollfd p = {client_fd, POLLIN, 0};
+        if (wall_s() - t0 > 10.0) {
+            fprintf(stderr, "simavr-harness: the host wrote %lld bytes, only %lld arrived within 10 s\n", need,
+                    conn_rx_total);
+            run_need = -1;
+            return;
+        }
+        poll(&p, 1, 100);
+        read_client();
+    }
+}
+
 static void run_until(uint64_t target)
 {
     avr_flashaddr_t prev_pc = avr->pc;
     while (avr->cycle < target) {
         int st = avr_run(avr);
         if (st == cpu_Crashed) { crashed = 1; return; }
-        if (avr->pc == 0 && prev_pc != 0) resets++;
+        if (avr->pc == avr->reset_pc && prev_pc != avr->reset_pc) resets++;
         prev_pc = avr->pc;
         check_rx();
         check_outputs();
+        if (pend_len < PENDING_SIZE / 2 && client_fd >= 0 && conn_rx_total < run_need) refill(run_need);
         if (uart_xoff == 0 && pend_len) feed_uart();
     }
 }
@@ -241,11 +285,14 @@ static double wall_s(void)
 }
 
 /* wait (polling sockets) until the client with peer port `port` (0: any) is connected and has
- * sent `need` bytes; gives up after 10 s */
+ * sent `need` bytes, or as many of them as the pending buffer holds (back-pressure: the rest is
+ * read while the UART drains, see refill); gives up after 10 s */
 static void wait_rx(long long need, int port)
 {
     double t0 = wall_s();
-    while ((conn_rx_total < need || (port > 0 && client_port != port)) && wall_s() - t0 < 10.0) {
+    while ((port > 0 && client_port != port) ||
+           (conn_rx_total < need && pend_len < PENDING_SIZE && wall_s() - t0 < 10.0)) {
+        if (wall_s() - t0 >= 10.0) break;
         struct pollfd p[2] = {{listen_fd, POLLIN, 0}, {client_fd, POLLIN, 0}};
         int n = poll(p, client_fd >= 0 ? 2 : 1, 100);
         if (n <= 0) continue;
@@ -270,6 +317,7 @@ static int handle_command(char *cmd)
         sscanf(cmd + 4, "%llu %lld %d", &c, &need, &port);
         if (need > 0 || port > 0) wait_rx(need, port);
         read_client();
+        run_need = need;
         run_target = c;
         run_pending = 1;
         return 1;
@@ -340,6 +388,7 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL;
     int port = 0, free_run = 0, realtime = 0, adc0 = -1, i;
+    const char *boot = NULL;
     elf_firmware_t fw;
     struct sockaddr_in addr;
     socklen_t alen = sizeof addr;
@@ -351,24 +400,44 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--free")) free_run = 1;
         else if (!strcmp(argv[i], "--realtime")) realtime = 1;
         else if (!strcmp(argv[i], "--adc0") && i + 1 < argc) adc0 = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--boot") && i + 1 < argc) boot = argv[++i];
+        else if (!strcmp(argv[i], "--dtr-reset")) dtr_reset = 1;
         else if (argv[i][0] != '-') elf = argv[i];
         else die("usage: simavr-harness FIRMWARE.elf [--port N] [--free] [--realtime] [--adc0 MV]");
     }
-    if (!elf) die("usage: simavr-harness FIRMWARE.elf [--port N] [--free] [--realtime] [--adc0 MV]");
+    if (!elf && !boot)
+        die("usage: simavr-harness FIRMWARE.elf [--port N] [--free] [--realtime] [--adc0 MV] [--boot HEX] "
+            "[--dtr-reset]");
     trace = getenv("HARNESS_TRACE") != NULL;
     ctl = fdopen(dup(1), "w");
     dup2(2, 1);
     signal(SIGPIPE, SIG_IGN);
     memset(&fw, 0, sizeof fw);
-    if (elf_read_firmware(elf, &fw) != 0) die("cannot read the firmware .elf");
+    if (elf && elf_read_firmware(elf, &fw) != 0) die("cannot read the firmware .elf");
     if (!fw.mmcu[0]) strcpy(fw.mmcu, "atmega328p");
     fw.frequency = (uint32_t)F_CPU_HZ;
     avr = avr_make_mcu_by_name(fw.mmcu);
     if (!avr) die("simavr does not know the MCU");
     avr_init(avr);
     avr->log = 0;
-    avr_load_firmware(avr, &fw);
+    if (elf) avr_load_firmware(avr, &fw);
     avr->frequency = (uint32_t)F_CPU_HZ;
+    if (boot) { /* BOOTRST: the reset vector is the bootloader's first word */
+        ihex_chunk_p chunks = NULL;
+        uint32_t base = 0xFFFFFFFFu;
+        int k, n = read_ihex_chunks(boot, &chunks); /* data records; type 03 (start address) is skipped */
+        if (n <= 0) die("cannot read the bootloader .hex");
+        for (k = 0; k < n; k++) {
+            if (chunks[k].baseaddr + chunks[k].size > avr->flashend + 1u) die("bootloader .hex beyond the flash");
+            memcpy(avr->flash + chunks[k].baseaddr, chunks[k].data, chunks[k].size);
+            if (chunks[k].baseaddr < base) base = chunks[k].baseaddr;
+        }
+        free_ihex_chunks(chunks);
+        base &= ~0x1FFu; /* the boot section starts on a 512-byte boundary (BOOTSZ) */
+        avr->reset_pc = base;
+        avr->pc = base;
+        avr->codeend = avr->flashend; /* the application is written at run time (SPM) */
+    }
     avr->vcc = avr->avcc = avr->aref = 5000;
     avr->sleep = no_sleep;
 
