@@ -6,6 +6,9 @@
 #   make fuzz            libFuzzer + ASan + UBSan on the frame decoder for FUZZ_SECONDS
 #   make flash PORT=/dev/ttyUSB0 [ENV=uno]   upload with avrdude (arduino bootloader)
 #   make sizes           print the size table again
+#   make pio-build       every env with PlatformIO too (../tools/pio.sh), and check the sizes agree
+#   make optiboot        build/optiboot/optiboot_atmega328.hex, the Uno's bootloader, from source
+#   make sim-upload [ENV=uno] [METHOD=make|pio]   upload through the bootloader in simavr, end to end
 ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
 CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
 VARIANT_DIR := $(ARDUINO_DIR)/variants/standard
@@ -33,6 +36,8 @@ UPLOAD_BAUD_uno_tb6612       := 115200
 UPLOAD_BAUD_uno_dualpwm      := 115200
 UPLOAD_BAUD_nanoatmega328    := 115200
 UPLOAD_BAUD_nanoatmega328old := 57600
+# the build that flash and sim-upload write
+ENV ?= uno
 
 # project sources and flags (platformio.ini: src_dir, lib_dir, include_dir, build_flags)
 FW_SRCS  := src/main.cpp lib/protocol/protocol.c lib/fwcore/fwcore.c
@@ -63,7 +68,7 @@ HARNESS     := $(BUILD)/simavr-harness
 TESTS       := $(BUILD)/test_protocol $(BUILD)/test_fwcore
 DRIVER      := $(BUILD)/fwcore_driver
 
-.PHONY: all firmware sizes test fuzz harness host-tools flash clean test-elf
+.PHONY: all firmware sizes test fuzz harness host-tools flash clean test-elf pio-build optiboot sim-upload
 all: firmware harness host-tools test-elf
 	@$(MAKE) --no-print-directory sizes
 
@@ -148,10 +153,48 @@ fuzz: $(FUZZER)
 	@$(PYTHON) tools/fuzz_seeds.py lib/protocol/test_vectors.json $(BUILD)/fuzz-corpus
 	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus
 
+# ---- PlatformIO: the same envs, built by PlatformIO, compared with the builds above ---------
+PIO ?= ../tools/pio.sh
+pio-build: firmware
+	$(PIO) run -d . $(foreach e,$(ENVS),-e $(e))
+	$(PYTHON) tools/compare_builds.py $(BUILD) .pio/build $(ENVS)
+
+# ---- bootloaders for the simulated upload ---------------------------------------------------
+# Debian's optiboot_atmega328.hex does not fit: rebuilt with gcc 5.4 it is 532 B, past the 512 B
+# boot section (its last 20 B land beyond the 32 KB flash, and its version word overwrites code).
+# Built here from the same optiboot.c (4.4) with the Uno's settings and the flags that make it fit.
+OPTIBOOT_DIR := $(ARDUINO_DIR)/bootloaders/optiboot
+OPTIBOOT_HEX := $(BUILD)/optiboot/optiboot_atmega328.hex
+OPTIBOOT_CFLAGS := -g -Wall -Os -fno-inline-small-functions -fno-split-wide-types -mrelax \
+                   -fno-tree-scev-cprop -fno-jump-tables -fno-move-loop-invariants -mmcu=atmega328p \
+                   -DF_CPU=16000000L -DLED_START_FLASHES=3 -DBAUD_RATE=115200 -I$(OPTIBOOT_DIR)
+optiboot: $(OPTIBOOT_HEX)
+$(OPTIBOOT_HEX): $(OPTIBOOT_DIR)/optiboot.c Makefile
+	@mkdir -p $(@D)
+	$(CC_AVR) $(OPTIBOOT_CFLAGS) -c $< -o $(@D)/optiboot.o
+	$(CC_AVR) $(OPTIBOOT_CFLAGS) -Wl,--section-start=.text=0x7e00 -Wl,--section-start=.version=0x7ffe \
+	    -Wl,--relax -Wl,--gc-sections -nostartfiles -nostdlib $(@D)/optiboot.o -o $(@D)/optiboot.elf
+	@size=$$(avr-size -A $(@D)/optiboot.elf | awk '$$1==".text"{print $$2}'); \
+	 test "$$size" -le 510 || { echo "optiboot: $$size B of code does not fit the 512 B boot section"; exit 1; }
+	avr-objcopy -j .text -j .data -j .version --set-section-flags .version=alloc,load -O ihex $(@D)/optiboot.elf $@
+# the old Nano's bootloader (ATmegaBOOT, 57600 baud, 2 KB boot section) fits as Debian ships it
+BOOT_HEX_uno              := $(OPTIBOOT_HEX)
+BOOT_HEX_uno_tb6612       := $(OPTIBOOT_HEX)
+BOOT_HEX_uno_dualpwm      := $(OPTIBOOT_HEX)
+BOOT_HEX_nanoatmega328    := $(OPTIBOOT_HEX)
+BOOT_HEX_nanoatmega328old := $(ARDUINO_DIR)/bootloaders/atmega/ATmegaBOOT_168_atmega328.hex
+
+# ---- the upload, end to end, in simavr: the bootloader runs with its UART on TCP, avrdude (or
+# PlatformIO) writes the firmware through it, then `host doctor` talks to the firmware it started.
+METHOD   ?= make
+HOST_CLI ?= $(abspath ../.venv/bin/host)
+sim-upload: $(BUILD)/$(ENV)/firmware.hex $(HARNESS) $(BOOT_HEX_$(ENV))
+	@$(PYTHON) tools/sim_upload.py --env $(ENV) --method $(METHOD) --harness $(HARNESS) \
+	    --boot $(BOOT_HEX_$(ENV)) --baud $(UPLOAD_BAUD_$(ENV)) --host-cli $(HOST_CLI) --pio $(PIO)
+
 # ---- flashing ------------------------------------------------------------------------------
-ENV ?= uno
 flash: $(BUILD)/$(ENV)/firmware.hex
-	@test -n "$(PORT)" || { echo "flash: give the port, e.g. make -C firmware flash PORT=/dev/ttyUSB0 [ENV=uno]"; exit 2; }
+	@test -n "$(PORT)" || { echo "flash: give the port, e.g. make -C firmware flash PORT=/dev/ttyUSB0 [ENV=uno] (or PORT=net:HOST:PORT)"; exit 2; }
 	@command -v avrdude >/dev/null || { echo "flash: avrdude not found (sudo apt-get install avrdude)"; exit 2; }
 	avrdude -p m328p -c arduino -P $(PORT) -b $(UPLOAD_BAUD_$(ENV)) -D -U flash:w:$<:i
 

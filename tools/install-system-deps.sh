@@ -3,11 +3,12 @@
 #   python3-venv            the virtual environment on a stock Debian python
 #   gcc-avr avr-libc ...    the firmware toolchain and the Arduino core (CI builds without PlatformIO)
 #   simavr libsimavr-dev    runs the real firmware in CI
+#   avrdude                 flashes the firmware (make -C firmware flash; the simulated upload in CI)
 #   clang libclang-rt-14-dev  libFuzzer + ASan/UBSan for the frame-decoder fuzzer
 #   libelf-dev              needed by simavr's headers to load .elf files
 #   chromium fonts-dejavu-core  the live view's browser test (headless, offline)
 set -euo pipefail
-pkgs=(gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev libelf-dev
+pkgs=(gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev libelf-dev avrdude
       clang libclang-rt-14-dev make gcc pkg-config chromium fonts-dejavu-core)
 if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then pkgs+=(python3-venv); fi
 missing=()

@@ -1,5 +1,5 @@
 """platformio.ini and the Makefile must build the same sources with the same project flags and
-pin configurations (PlatformIO cannot download its platforms here, so it is checked, not run)."""
+pin configurations (checked here from the two files; test_platformio.py also runs `pio run`)."""
 
 from __future__ import annotations
 
