@@ -5,6 +5,7 @@
 #   make test            host-compiled C unit tests (protocol, state machine, shared vectors)
 #   make fuzz            libFuzzer + ASan + UBSan on the frame decoder for FUZZ_SECONDS
 #   make flash PORT=/dev/ttyUSB0 [ENV=uno]   upload with avrdude (arduino bootloader)
+#   make FW_BAUD=250000  the same builds with another UART rate, in build/baud-250000
 #   make sizes           print the size table again
 #   make pio-build       every env with PlatformIO too (../tools/pio.sh), and check the sizes agree
 #   make optiboot        build/optiboot/optiboot_atmega328.hex, the Uno's bootloader, from source
@@ -12,7 +13,11 @@
 ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
 CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
 VARIANT_DIR := $(ARDUINO_DIR)/variants/standard
-BUILD       ?= build
+# FW_BAUD=N: the UART rate of every firmware build (default: include/config.h, 115200); such
+# builds go to build/baud-N so they never mix with the default ones
+FW_BAUD     ?=
+BUILD       ?= build$(if $(FW_BAUD),/baud-$(FW_BAUD))
+BAUD_FLAGS  := $(if $(FW_BAUD),-DFW_BAUD=$(FW_BAUD)UL)
 MCU         := atmega328p
 F_CPU       := 16000000L
 PYTHON      ?= python3
@@ -93,7 +98,7 @@ $(BUILD)/core/core.a: $(CORE_OBJS)
 define ENV_RULES
 $(BUILD)/$(1)/main.cpp.o: src/main.cpp $(wildcard include/*.h lib/*/*.h) Makefile
 	@mkdir -p $$(@D)
-	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(CORE_INC) $$< -o $$@
+	$(CXX_AVR) -c $(CXXFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $(BAUD_FLAGS) $(CORE_INC) $$< -o $$@
 $(BUILD)/$(1)/protocol.c.o: lib/protocol/protocol.c lib/protocol/protocol.h Makefile
 	@mkdir -p $$(@D)
 	$(CC_AVR) -c $(CFLAGS_AVR) $(BOARD_DEF_$(1)) $(FW_FLAGS) $(ENV_FLAGS_$(1)) $$< -o $$@

@@ -32,12 +32,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from host.cli.serial_ports import add_baud_argument
+
     p.add_argument("--port", help="bench a real board or bridge at this port/URL instead of simavr")
     p.add_argument("--elf", default=str(REPO / "firmware/build/uno/firmware.elf"),
                    help="firmware to run in simavr (default: the Uno L298N build)")
     p.add_argument("--seconds", type=float, default=2.0, help="length of the throughput run (default 2 s)")
     p.add_argument("--pings", type=int, default=200, help="round trips to time (default 200)")
-    p.add_argument("--baud", type=int, default=115200)
+    add_baud_argument(p)
 
 
 def _wire_limit(baud: int, frame_bytes: int) -> tuple[float, float]:

@@ -14,9 +14,12 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from host.cli.serial_ports import add_baud_argument
+
     p.add_argument("--sim", action="store_true", help="run the step tests on the simulated robot")
     p.add_argument("--camera", help="bench camera (device index, file or URL)")
     p.add_argument("--port", help="bench link (serial device or socket:// URL)")
+    add_baud_argument(p)
     p.add_argument("--calibration", default=".", metavar="DIR",
                    help="bench: folder with camera.yaml, floor.yaml, markers.yaml (as for host run)")
     p.add_argument("--yes", action="store_true", help="bench: start the step tests without asking")
@@ -114,7 +117,7 @@ def _bench_pose_source(args, scenario, profile, gains):
     from host.cli.run import _confirm_with
 
     ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, profile.actuator,
-                         _confirm_with(args))
+                         _confirm_with(args), baud=args.baud)
     feed = ends.feed
 
     def poses():

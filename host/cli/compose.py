@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -309,11 +309,12 @@ def _capture_config(path: Path | None):
 
 def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: Scenario,
                   profile: RobotProfile, gains: GainSet, host_actuator: Actuator,
-                  confirm: Callable[[str], bool]) -> LoopEnds:
+                  confirm: Callable[[str], bool], baud: Optional[int] = None) -> LoopEnds:
     """The bench: a camera (device, stream, or a recording replayed in real time), the
     calibration files, and the firmware on a serial port or socket:// URL.
 
     ``confirm(question)`` asks the user (or answers yes for ``--yes``): arming, re-arming.
+    ``baud``: the serial rate (the firmware's FW_BAUD; None = the link's default).
     """
     from host.clock import WallClock
     from host.interfaces import LinkError
@@ -332,7 +333,7 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
         camera = RealTimeReplay(camera, clock, capture.capture_delay_s)
     closers: list[Callable[[], None]] = [camera.close]
     try:
-        link = open_link(port, LinkConfig(), clock, threaded=True)
+        link = open_link(port, LinkConfig() if baud is None else LinkConfig(baudrate=baud), clock, threaded=True)
     except BaseException:
         camera.close()
         raise

@@ -25,9 +25,12 @@ NEXT_STEP = ("pass what to check: --camera SPEC (device index, video file, image
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from host.cli.serial_ports import add_baud_argument
+
     p = sub.add_parser("doctor", help="check camera, serial port/firmware and calibration before a run")
     p.add_argument("--camera", metavar="SPEC", help="device index, video file, image folder or stream URL")
     p.add_argument("--port", metavar="PORT", help="serial device or pyserial URL (socket://HOST:PORT)")
+    add_baud_argument(p)
     p.add_argument("--calibration", metavar="DIR", help="folder with camera.yaml, floor.yaml, markers.yaml "
                                                          "[, motor.yaml, capture.yaml]")
     p.add_argument("--seconds", type=float, default=1.5, metavar="S",
@@ -54,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not value.strip():
             raise CliError(f"--{option} is empty")
     findings = []
-    for finding in run_checks(args.camera, args.port, args.calibration, args.seconds):
+    for finding in run_checks(args.camera, args.port, args.calibration, args.seconds,
+                              baud=getattr(args, "baud", None)):
         findings.append(finding)
         if not args.json:
             print(format_finding(finding), flush=True)

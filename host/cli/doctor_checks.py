@@ -328,9 +328,10 @@ def exposure_control(cap: Any, name: str) -> Finding:
 
 
 # ---------------------------------------------------------------------- port/firmware
-def check_port(port_url: str) -> list[Finding]:
+def check_port(port_url: str, baud: Optional[int] = None) -> list[Finding]:
     """Open the port as ``host run`` does (banner, protocol version, configuration, STOP), read
-    telemetry, and close the link (STOP again): the robot is left DISARMED."""
+    telemetry, and close the link (STOP again): the robot is left DISARMED. No banner but bytes
+    that never make a frame is a baud rate mismatch: the finding names the rate that answers."""
     from host.clock import WallClock
     from host.interfaces import LinkError
     from host.link import LinkConfig, open_link
@@ -345,10 +346,22 @@ def check_port(port_url: str) -> list[Finding]:
                if usb else "this computer lists no USB serial port: plug the robot in with a data USB cable, "
                            "then 'host ports' shows its port")
         return [Finding(name, FAIL, f"serial port {port_url} not found", fix)]
-    config = LinkConfig()
+    config = LinkConfig() if baud is None else LinkConfig(baudrate=baud)
     try:
         link = open_link(port_url, config, WallClock(), threaded=True)
     except (LinkError, OSError, ValueError) as exc:
+        if "no banner" in str(exc):
+            from host.link.baud import find_baud, listen, mismatch_message
+
+            try:
+                heard = listen(port_url, config.baudrate)
+                if heard.garbage:
+                    found = find_baud(port_url, config.baudrate)
+                    fix = (f"host doctor --port {port_url} --baud {found.baud}" if found is not None
+                           else "check FW_BAUD of the firmware build (docs/bench.md, Baud rate)")
+                    return [Finding(name, FAIL, mismatch_message(port_url, heard, found), fix)]
+            except OSError:
+                pass
         return [Finding(name, FAIL, _one_line(exc))]
     try:
         info = link.connect()
@@ -408,7 +421,7 @@ def _state_finding(state_at_connect: int, reset_cause: int, telemetry: Any) -> F
 
 # ------------------------------------------------------------------------- all of it
 def run_checks(camera: Optional[str], port: Optional[str], calibration: Optional[str],
-               seconds: float = 1.5) -> Iterator[Finding]:
+               seconds: float = 1.5, baud: Optional[int] = None) -> Iterator[Finding]:
     """Every check there is input for, in order: calibration (its capture.yaml configures the
     camera), camera, image size, port. With no input at all: the ports, and the calibration
     files in the current folder if there are any."""
@@ -432,7 +445,7 @@ def run_checks(camera: Optional[str], port: Optional[str], calibration: Optional
         if reading is not None and cal.intrinsics is not None:
             yield check_image_size(cal.intrinsics, reading)
     if port is not None:
-        yield from _guarded(f"port {port}", lambda: check_port(port))
+        yield from _guarded(f"port {port}", lambda: check_port(port, baud))
 
 
 def _guarded(check: str, run: Callable[[], list[Finding]]) -> list[Finding]:

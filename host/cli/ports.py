@@ -3,6 +3,10 @@
     host ports                 # USB serial ports: device, chip/board guess, VID:PID, manufacturer
     host ports --probe         # ... and the robot firmware's banner on each (opening resets an Arduino)
     host ports --all --json    # built-in UARTs (ttyS*) too; one JSON line, last on stdout
+    host ports --probe --baud 250000   # the rate the firmware was built with (FW_BAUD)
+
+With --probe, a port that answers with garbage instead of a banner is a baud rate mismatch: the
+other rates the firmware is built with are tried, and the one that answers is named.
 
 Exit status 0 (also when there are no ports), 2 for usage errors.
 """
@@ -19,19 +23,22 @@ NO_PORTS_HINT = ("plug in the robot's USB cable (a charge-only cable carries no 
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from host.cli.serial_ports import add_baud_argument
+
     p = sub.add_parser("ports", help="list the serial ports and what is on them (before a bench run)")
     p.add_argument("--probe", action="store_true",
                    help="open each port and ask for the firmware's banner (resets most Arduinos; they boot disarmed)")
     p.add_argument("--timeout", type=float, default=2.5, metavar="S",
                    help="seconds to wait for a banner per port with --probe (default 2.5: covers the bootloader)")
     p.add_argument("--all", action="store_true", help="include built-in serial ports without a USB id (ttyS*)")
+    add_baud_argument(p)
     p.add_argument("--json", action="store_true", help="print the ports as one JSON line, last on stdout")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     from host.cli import CliError
-    from host.cli.serial_ports import NOT_FLASHED, list_serial_ports, probe_banner
+    from host.cli.serial_ports import NOT_FLASHED, list_serial_ports, probe_port
 
     if args.timeout <= 0:
         raise CliError("--timeout must be positive")
@@ -43,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
         row = port.to_dict()
         if args.probe:
             try:
-                banner = probe_banner(port.device, args.timeout)
-                row["firmware"] = banner.describe() if banner else NOT_FLASHED
+                banner, mismatch = probe_port(port.device, args.timeout, args.baud)
+                row["firmware"] = banner.describe() if banner else (mismatch or NOT_FLASHED)
                 row["banner"] = None if banner is None else asdict(banner)
             except OSError as exc:
                 row["firmware"] = f"cannot open: {str(exc).splitlines()[0]}"

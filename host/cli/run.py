@@ -21,11 +21,14 @@ log = logging.getLogger(__name__)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from host.cli.serial_ports import add_baud_argument
+
     p = sub.add_parser("run", help="run the closed loop (bench or --sim)")
     where = p.add_argument_group("where")
     where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
     where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
     where.add_argument("--port", help="bench link: serial device or pyserial URL (socket://HOST:PORT)")
+    add_baud_argument(p)
     p.add_argument("--scenario", default="bench", help="scenario name or .yaml path (default: bench)")
     p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
@@ -216,7 +219,7 @@ def _run(args: argparse.Namespace) -> int:
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
         ends = compose_bench(args.camera, args.port, args.calibration, spec.scenario, spec.profile, spec.gains,
-                             spec.host_actuator, _confirm_with(args))
+                             spec.host_actuator, _confirm_with(args), baud=args.baud)
 
     folder = Path(args.log) if args.log else None
     try:

@@ -8,10 +8,10 @@ Arduinos, as any serial open does), sends HELLO every 0.25 s and waits for the f
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import asdict, dataclass
 from typing import Any, Iterable, Optional
 
-from host.link import LinkConfig, open_serial
 from host.link import protocol as P
 
 # (vid, pid) -> what it is in plain words; pid None = any product of that vendor
@@ -111,39 +111,36 @@ class Banner:
         return text
 
 
+def add_baud_argument(p: argparse.ArgumentParser) -> None:
+    """``--baud`` on every command that opens a port (the firmware's FW_BAUD)."""
+    from host.link.baud import DEFAULT_BAUD
+
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, metavar="N",
+                   help=f"serial baud rate: the firmware's FW_BAUD (default {DEFAULT_BAUD}; "
+                        "ignored by socket:// URLs)")
+
+
+def probe_port(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) -> tuple[Optional[Banner], str]:
+    """The firmware's banner on ``port_url`` at ``baudrate`` (None if nothing answers) and, when
+    garbage came back instead, a one-line baud mismatch finding naming the rate that answers
+    (other rates tried: each reopen resets the board). Raises the link's one-line LinkFailure
+    (an OSError) when the port cannot be opened."""
+    from host.link.baud import find_baud, listen, mismatch_message
+
+    heard = listen(port_url, baudrate, timeout_s)
+    if heard.info is not None:
+        return Banner.from_info(heard.info), ""
+    if heard.garbage:
+        return None, mismatch_message(port_url, heard, find_baud(port_url, baudrate, timeout_s))
+    return None, ""
+
+
 def probe_banner(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) -> Optional[Banner]:
     """Open ``port_url``, send HELLO until the firmware's INFO arrives or ``timeout_s`` passes.
 
     Returns None when nothing answers in protocol v1 framing; raises the link's one-line
     :class:`host.link.LinkFailure` (an ``OSError``) when the port cannot be opened."""
-    import time
+    from host.link.baud import listen
 
-    transport = open_serial(port_url, LinkConfig(baudrate=baudrate, read_timeout_s=0.05))
-    decoder = P.FrameDecoder()
-    try:
-        deadline = time.monotonic() + timeout_s
-        next_hello, seq = 0.0, 0
-        while time.monotonic() < deadline:
-            if time.monotonic() >= next_hello:
-                seq += 1
-                transport.write(P.hello(seq))
-                next_hello = time.monotonic() + 0.25
-            for item in decoder.feed(transport.read(max(1, transport.in_waiting))):
-                if isinstance(item, P.ProtocolError):
-                    continue
-                try:
-                    msg = P.Message.parse(item)
-                    if msg.type == P.MsgType.INFO:
-                        return Banner.from_info(P.Info.unpack(msg.body))
-                except P.ProtocolError:
-                    continue
-        return None
-    except OSError as exc:  # the port went away while we read
-        from host.link import LinkFailure
-
-        raise LinkFailure(f"{port_url}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-    finally:
-        try:
-            transport.close()
-        except Exception:  # noqa: BLE001 - closing a dead port must not raise
-            pass
+    heard = listen(port_url, baudrate, timeout_s)
+    return None if heard.info is None else Banner.from_info(heard.info)
