@@ -100,6 +100,9 @@ def _latency_cycles(elf: str) -> tuple[int, int, int]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from host.link.baud import DEFAULT_BAUD
+
+    args.baud = args.baud or DEFAULT_BAUD
     frame_bytes = len(P.set_pwm(1, 0, 0))
     baud_actual, limit = _wire_limit(args.baud, frame_bytes)
     cfg = LinkConfig(baudrate=args.baud, reply_timeout_s=0.5, telemetry_period_ms=0)

@@ -39,6 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from host.cli import CliError
     from host.cli.serial_ports import NOT_FLASHED, list_serial_ports, probe_port
+    from host.link.baud import DEFAULT_BAUD
 
     if args.timeout <= 0:
         raise CliError("--timeout must be positive")
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         row = port.to_dict()
         if args.probe:
             try:
-                banner, mismatch = probe_port(port.device, args.timeout, args.baud)
+                banner, mismatch = probe_port(port.device, args.timeout, args.baud or DEFAULT_BAUD)
                 row["firmware"] = banner.describe() if banner else (mismatch or NOT_FLASHED)
                 row["banner"] = None if banner is None else asdict(banner)
             except OSError as exc:

@@ -115,9 +115,9 @@ def add_baud_argument(p: argparse.ArgumentParser) -> None:
     """``--baud`` on every command that opens a port (the firmware's FW_BAUD)."""
     from host.link.baud import DEFAULT_BAUD
 
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD, metavar="N",
-                   help=f"serial baud rate: the firmware's FW_BAUD (default {DEFAULT_BAUD}; "
-                        "ignored by socket:// URLs)")
+    p.add_argument("--baud", type=int, default=None, metavar="N",
+                   help=f"serial baud rate: the firmware's FW_BAUD (default: bench.yaml's baud with --bench, "
+                        f"else {DEFAULT_BAUD}; socket:// URLs carry bytes at any rate)")
 
 
 def probe_port(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) -> tuple[Optional[Banner], str]:
