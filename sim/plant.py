@@ -21,10 +21,10 @@ import numpy as np
 from host.interfaces import Pose2D
 from host.model import RobotProfile, reduced_inertia, reduced_input_matrix, velocity_map
 
-Disturbance = Callable[[float, np.ndarray], tuple[float, float, float]]  # (t, q) -> τ_d [N, N, N·m]
+Disturbance = Callable[[float, tuple[float, float, float]], tuple[float, float, float]]  # (t, q) -> τ_d [N, N, N·m]
 
 
-def no_disturbance(t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+def no_disturbance(t_s: float, q) -> tuple[float, float, float]:
     return (0.0, 0.0, 0.0)
 
 
@@ -39,7 +39,7 @@ class PaperDisturbance:
     amplitude_n: float = 6.0
     rate_rad_s: float = 1.0
 
-    def __call__(self, t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+    def __call__(self, t_s: float, q) -> tuple[float, float, float]:
         f = self.amplitude_n * math.sin(self.rate_rad_s * t_s)
         return (f, f, 0.0)
 
@@ -49,11 +49,14 @@ class Plant:
 
     def __init__(self, profile: RobotProfile, q0: np.ndarray, nu0: np.ndarray | None = None,
                  disturbance: Disturbance = no_disturbance, max_step_s: float = 1e-3,
-                 history_s: float = 2.0) -> None:
+                 history_s: float = 2.0, native: bool | None = None) -> None:
+        """``native``: the compiled RK4 step (sim/native) when True, the Python one when False;
+        None takes the compiled one when it is built and can model ``disturbance``."""
         g = profile.geometry
         self.profile = profile
-        self.q = np.asarray(q0, float).copy()
-        self.nu = np.zeros(2) if nu0 is None else np.asarray(nu0, float).copy()
+        q = [float(v) for v in np.asarray(q0, float)]
+        nu = [0.0, 0.0] if nu0 is None else [float(v) for v in np.asarray(nu0, float)]
+        self._x = (q[0], q[1], q[2], nu[0], nu[1])  # [x, y, θ, v, ω]: plain floats, the step's state
         self.t_s = 0.0
         self.disturbance = disturbance
         self.max_step_s = max_step_s
@@ -65,10 +68,64 @@ class Plant:
             (1 << m.pwm_bits) - 1, m.supply_v, m.driver_drop_v, m.back_emf_v_s_per_rad,
             m.gear_efficiency * m.back_emf_v_s_per_rad / m.resistance_ohm, g.wheel_radius_m, g.half_track_m)
         self._consts = (g.wheel_radius_m, g.half_track_m, g.com_offset_m, f.viscous_nm_s_per_rad,
-                        f.coulomb_nm, self._m_nu_inv[0, 0], self._m_nu_inv[1, 1])
-        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(16, int(history_s / max_step_s) + 2))
-        self._history.append((0.0, tuple(float(v) for v in self.q)))
+                        f.coulomb_nm, float(self._m_nu_inv[0, 0]), float(self._m_nu_inv[1, 1]))
+        self._history: deque[tuple[float, tuple[float, float, float]]] = deque(
+            maxlen=max(16, int(history_s / max_step_s) + 2))
+        self._history.append((0.0, self._x[:3]))
         self._last_torque = (0.0, 0.0)
+        self._native = self._compiled_step() if native is not False else None
+        if native and self._native is None:
+            raise RuntimeError("the compiled plant step is not available (build it with 'make setup') "
+                               "or cannot model this disturbance")
+        self.native = self._native is not None
+
+    def _compiled_step(self):
+        """(lib, params, state, torque) of the compiled step, or None (not built, or a
+        disturbance the C step does not know: those run in Python)."""
+        from sim import native
+
+        mod = native.load()
+        dist = self.disturbance
+        if mod is None or not (dist is no_disturbance or type(dist) is PaperDisturbance):
+            return None
+        ffi = mod.ffi
+        p = ffi.new("plant_params_t *")
+        (p.wheel_radius_m, p.half_track_m, p.com_offset_m, p.viscous, p.coulomb, p.inv_m,
+         p.inv_j) = self._consts
+        if self._motor is None:
+            p.dc_motor, p.torque_limit_nm = 0, self.profile.actuator.torque_limit_nm
+        else:
+            p.dc_motor = 1
+            (p.pwm_levels, p.supply_v, p.driver_drop_v, p.k_e, p.gain, p.motor_wheel_radius_m,
+             p.motor_half_track_m) = self._motor
+        if type(dist) is PaperDisturbance:
+            p.paper_disturbance, p.dist_amplitude_n, p.dist_rate_rad_s = 1, dist.amplitude_n, dist.rate_rad_s
+        return mod.lib.plant_rk4_step, p, ffi.new("double[5]"), ffi.new("double[2]"), ffi.unpack
+
+    # ------------------------------------------------------------------ state
+    @property
+    def q(self) -> np.ndarray:
+        """[x, y, θ] of point C (a fresh array)."""
+        return np.array(self._x[:3])
+
+    @q.setter
+    def q(self, value: np.ndarray) -> None:
+        x, y, th = (float(v) for v in value)
+        self._x = (x, y, th, self._x[3], self._x[4])
+
+    @property
+    def nu(self) -> np.ndarray:
+        """[v, ω] (a fresh array)."""
+        return np.array(self._x[3:])
+
+    @nu.setter
+    def nu(self, value: np.ndarray) -> None:
+        v, w = (float(u) for u in value)
+        self._x = (*self._x[:3], v, w)
+
+    def state(self) -> tuple[float, float, float, float, float]:
+        """(x, y, θ, v, ω) as floats: what the loop's state feedback reads each step."""
+        return self._x
 
     # ---------------------------------------------------------------- physics
     # Scalar arithmetic on purpose: these run four times per step, and numpy's per-call
@@ -116,37 +173,58 @@ class Plant:
         return np.array(r[:3]), np.array(r[3:5]), np.array(tau)
 
     def advance(self, t_to_s: float, duty) -> None:
-        """Integrate to ``t_to_s`` with the duty held (zero-order hold), classic RK4."""
+        """Integrate to ``t_to_s`` with the duty held (zero-order hold): repeated RK4 steps of
+        at most ``max_step_s`` (:meth:`rk4_step`, compiled when it is built)."""
         dr, dl = float(duty[0]), float(duty[1])
-        x, y, th = self.q.tolist()
-        v, w = self.nu.tolist()
         t = self.t_s
-        rates, torque, dist = self._rates, self._wheel_torque, self.disturbance
-        constant_torque = self._motor is None  # an ideal torque drive: τ does not depend on speed
-        tau = torque(dr, dl, v, w)
-        while t < t_to_s - 1e-12:
-            h = min(self.max_step_s, t_to_s - t)
-            d0, d_mid, d1 = dist(t, self.q), dist(t + h / 2, self.q), dist(t + h, self.q)
-            tau1 = tau if constant_torque else torque(dr, dl, v, w)
-            k1 = rates(th, v, w, *tau1, d0)
-            v2, w2 = v + h / 2 * k1[3], w + h / 2 * k1[4]
-            k2 = rates(th + h / 2 * k1[2], v2, w2, *(tau if constant_torque else torque(dr, dl, v2, w2)), d_mid)
-            v3, w3 = v + h / 2 * k2[3], w + h / 2 * k2[4]
-            k3 = rates(th + h / 2 * k2[2], v3, w3, *(tau if constant_torque else torque(dr, dl, v3, w3)), d_mid)
-            v4, w4 = v + h * k3[3], w + h * k3[4]
-            k4 = rates(th + h * k3[2], v4, w4, *(tau if constant_torque else torque(dr, dl, v4, w4)), d1)
-            x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            th += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            v += h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
-            w += h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
-            t += h
-            tau = tau1
-            self._history.append((t, (x, y, th)))
+        if not t < t_to_s - 1e-12:
+            self._last_torque = self._wheel_torque(dr, dl, self._x[3], self._x[4])
+            return
+        hist, max_step = self._history, self.max_step_s
+        if self._native is not None:
+            step, params, state, torque, unpack = self._native
+            state[0:5] = self._x
+            while t < t_to_s - 1e-12:
+                h = min(max_step, t_to_s - t)
+                step(params, state, t, h, dr, dl, torque)
+                t += h
+                x = unpack(state, 5)
+                hist.append((t, (x[0], x[1], x[2])))
+            self._x = tuple(x)
+            self._last_torque = (torque[0], torque[1])
+        else:
+            x = self._x
+            while t < t_to_s - 1e-12:
+                h = min(max_step, t_to_s - t)
+                x, tau = self.rk4_step(x, t, h, dr, dl)
+                t += h
+                hist.append((t, x[:3]))
+            self._x = x
+            self._last_torque = tau
         self.t_s = t
-        self.q = np.array([x, y, th])
-        self.nu = np.array([v, w])
-        self._last_torque = tau
+
+    def rk4_step(self, x: tuple[float, float, float, float, float], t: float, h: float, duty_r: float,
+                 duty_l: float) -> tuple[tuple[float, float, float, float, float], tuple[float, float]]:
+        """One classic RK4 step of (x, y, θ, v, ω) over ``h`` from ``t``, the duty held; returns
+        the new state and the wheel torques at the step's start. The reference for the compiled
+        step (sim/native/plant_step.c: the same operations in the same order)."""
+        x0, y0, th, v, w = x
+        rates, torque, dist = self._rates, self._wheel_torque, self.disturbance
+        q = x[:3]
+        d0, d_mid, d1 = dist(t, q), dist(t + h / 2, q), dist(t + h, q)
+        tau1 = torque(duty_r, duty_l, v, w)
+        k1 = rates(th, v, w, *tau1, d0)
+        v2, w2 = v + h / 2 * k1[3], w + h / 2 * k1[4]
+        k2 = rates(th + h / 2 * k1[2], v2, w2, *torque(duty_r, duty_l, v2, w2), d_mid)
+        v3, w3 = v + h / 2 * k2[3], w + h / 2 * k2[4]
+        k3 = rates(th + h / 2 * k2[2], v3, w3, *torque(duty_r, duty_l, v3, w3), d_mid)
+        v4, w4 = v + h * k3[3], w + h * k3[4]
+        k4 = rates(th + h * k3[2], v4, w4, *torque(duty_r, duty_l, v4, w4), d1)
+        return ((x0 + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                 y0 + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+                 th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
+                 v + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]),
+                 w + h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])), tau1)
 
     @property
     def last_torque_nm(self) -> np.ndarray:
@@ -156,10 +234,10 @@ class Plant:
     # ------------------------------------------------------------- observers
     @property
     def q_dot(self) -> np.ndarray:
-        return velocity_map(self.q[2], self.profile.geometry.com_offset_m) @ self.nu
+        return velocity_map(self._x[2], self.profile.geometry.com_offset_m) @ self.nu
 
     def pose(self) -> Pose2D:
-        return Pose2D(float(self.q[0]), float(self.q[1]), float(self.q[2]))
+        return Pose2D(*self._x[:3])
 
     def pose_at(self, t_s: float) -> Pose2D:
         """True pose at a recent time (linear interpolation of the integrator's steps)."""

@@ -1,0 +1,88 @@
+"""Builds the two compiled helpers (cffi, API mode): ``python -m sim.native.build``.
+
+``make setup`` runs it. Without them everything still runs, in pure Python (a warning says so).
+
+* ``sim.native._sim_native``: the plant's RK4 step (plant_step.c, the same arithmetic as
+  sim/plant.py) and the firmware model: the board's own state machine and frame decoder
+  (firmware/lib/fwcore, firmware/lib/protocol) behind a simulated wire (fwsim.c).
+* ``host.native._host_native``: the run log's CSV row formatter (host/native/rowfmt.c), which
+  its writer thread calls with the GIL released.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SIM_NATIVE = ROOT / "sim" / "native"
+HOST_NATIVE = ROOT / "host" / "native"
+FIRMWARE_LIB = ROOT / "firmware" / "lib"
+
+SIM_CDEF = """
+typedef struct {
+    double wheel_radius_m, half_track_m, com_offset_m, viscous, coulomb, inv_m, inv_j;
+    int dc_motor;
+    double torque_limit_nm;
+    double pwm_levels, supply_v, driver_drop_v, k_e, gain, motor_wheel_radius_m, motor_half_track_m;
+    int paper_disturbance;
+    double dist_amplitude_n, dist_rate_rad_s;
+} plant_params_t;
+void plant_rk4_step(const plant_params_t *p, double *state, double t, double h, double duty_r, double duty_l,
+                    double *tau_out);
+
+typedef struct { int16_t applied[2]; uint8_t state; ...; } fw_core_t;
+typedef struct { fw_core_t core; uint32_t lost_bytes; ...; } fwsim_t;
+void fwsim_init(fwsim_t *s, double now_s, double byte_s, uint32_t tx_ring_bytes, double boot_delay_s,
+                uint8_t board, uint8_t driver, uint16_t battery_mv);
+void fwsim_reset(fwsim_t *s, double t_s, uint8_t cause);
+void fwsim_set_battery(fwsim_t *s, uint16_t mv);
+void fwsim_advance(fwsim_t *s, double t_from, double t_to);
+void fwsim_host_write(fwsim_t *s, double now_s, const uint8_t *data, uint32_t n);
+uint32_t fwsim_host_available(const fwsim_t *s, double now_s);
+uint32_t fwsim_host_read(fwsim_t *s, double now_s, uint8_t *out, uint32_t size);
+void fwsim_clear_to_host(fwsim_t *s);
+void fwsim_motor_duty(const fwsim_t *s, double *out);
+"""
+
+HOST_CDEF = """
+size_t rowfmt_csv(const double *values, size_t rows, size_t cols, char *out, size_t cap);
+"""
+
+# no fused multiply-add: the plant step must round exactly like the Python one
+CFLAGS = ["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall"]
+
+
+def _compile(name: str, cdef: str, header: str, sources: list[Path], include_dirs: list[Path], target_dir: Path,
+             verbose: bool) -> Path:
+    from cffi import FFI
+
+    ffi = FFI()
+    ffi.cdef(cdef)
+    ffi.set_source(name, header, sources=[str(p) for p in sources], include_dirs=[str(p) for p in include_dirs],
+                   extra_compile_args=CFLAGS, libraries=["m"])
+    with tempfile.TemporaryDirectory() as tmp:  # objects and generated C stay out of the tree
+        built = Path(ffi.compile(tmpdir=tmp, verbose=verbose))
+        target = target_dir / built.name
+        partial = target.with_name(target.name + ".part")
+        shutil.copyfile(built, partial)
+        partial.replace(target)  # atomic: a running sim never loads half a file
+    return target
+
+
+def build(verbose: bool = False) -> list[Path]:
+    fw = [FIRMWARE_LIB / "fwcore", FIRMWARE_LIB / "protocol"]
+    return [
+        _compile("sim.native._sim_native", SIM_CDEF, '#include "plant_step.h"\n#include "fwsim.h"\n',
+                 [SIM_NATIVE / "plant_step.c", SIM_NATIVE / "fwsim.c", fw[0] / "fwcore.c", fw[1] / "protocol.c"],
+                 [SIM_NATIVE, *fw], SIM_NATIVE, verbose),
+        _compile("host.native._host_native", HOST_CDEF, '#include "rowfmt.h"\n', [HOST_NATIVE / "rowfmt.c"],
+                 [HOST_NATIVE], HOST_NATIVE, verbose),
+    ]
+
+
+if __name__ == "__main__":
+    for path in build(verbose="-v" in sys.argv):
+        print(f"built {path.relative_to(ROOT)}")
