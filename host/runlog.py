@@ -3,6 +3,7 @@ step (flushed as it goes, so nothing is lost on a crash or Ctrl-C) and ``summary
 
 from __future__ import annotations
 
+import array
 import csv
 import json
 import time
@@ -44,6 +45,14 @@ def default_run_dir(root: str | Path, scenario: str, controller: str) -> Path:
 
 
 class RunLog:
+    """The run folder. :meth:`step` only appends the row to a buffer of doubles: a writer
+    thread formats and writes it (the compiled formatter runs with the GIL released, beside
+    the loop), and the buffer is handed over at least every ``flush_s`` (0.25 s), so nothing
+    older than that is lost on a crash or Ctrl-C."""
+
+    FLUSH_S = 0.25
+    MAX_BATCH_ROWS = 8192  # a batch is handed over when it is this big, whatever the time
+
     def __init__(self, folder: Path, config: Mapping[str, Any]) -> None:
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
@@ -51,36 +60,113 @@ class RunLog:
         self.folder.mkdir(parents=True, exist_ok=True)
         with open(self.folder / "config.yaml", "w", encoding="utf-8") as fh:
             yaml.safe_dump(_plain(config), fh, sort_keys=False)
-        self._fh = open(self.folder / "steps.csv", "w", newline="", encoding="utf-8")
-        self._fh.write(",".join(STEP_COLUMNS) + "\n")
-        # one %-format per row: 4x faster than csv.writer on floats (bench control measures it)
-        self._row_format = ",".join(["%.9g"] * len(STEP_COLUMNS)) + "\n"
+        self._fh = open(self.folder / "steps.csv", "wb")
+        self._fh.write((",".join(STEP_COLUMNS) + "\n").encode())
+        self._fh.flush()
         self.rows = 0
         (self.folder / "events.log").write_text("", encoding="utf-8")  # a reused folder starts afresh
+        self._ncols = len(STEP_COLUMNS)
+        self._buf = array.array("d")
         self._flushed_at = time.monotonic()
+        self._writer = _RowWriter(self._fh, self._ncols)
 
     def step(self, values: Sequence[float]) -> None:
         """One row of :data:`STEP_COLUMNS` (floats; NaN where not applicable)."""
-        self._fh.write(self._row_format % tuple(values))
+        buf = self._buf
+        buf.extend(values)
+        self.rows += 1
         now = time.monotonic()
-        if now - self._flushed_at > 0.25:  # nothing older than 0.25 s is lost on a crash
-            self._fh.flush()
+        if now - self._flushed_at > self.FLUSH_S or len(buf) >= self.MAX_BATCH_ROWS * self._ncols:
+            self._hand_over()
             self._flushed_at = now
+
+    def _hand_over(self) -> None:
+        if self._buf:
+            self._writer.put(self._buf)
+            self._buf = array.array("d")
 
     def event(self, t_s: float, message: str) -> None:
         with open(self.folder / "events.log", "a", encoding="utf-8") as fh:
             fh.write(f"{t_s:.3f} {message}\n")
 
     def flush(self) -> None:
+        """Every row so far written and flushed to the file (waits for the writer)."""
         if not self._fh.closed:
-            self._fh.flush()
+            self._hand_over()
+            self._writer.drain()
 
     def close(self, summary: Mapping[str, Any]) -> None:
-        self._fh.flush()
-        self._fh.close()
+        if not self._fh.closed:
+            self._hand_over()
+            try:
+                self._writer.close()
+            finally:
+                self._fh.close()
         with open(self.folder / "summary.json", "w", encoding="utf-8") as fh:
             json.dump(_plain(summary), fh, indent=2)
             fh.write("\n")
+
+
+class _RowWriter:
+    """The thread that formats batches of rows (``%.9g`` per value) and writes them."""
+
+    def __init__(self, fh, ncols: int) -> None:  # noqa: ANN001
+        import queue
+        import threading
+
+        from host import native
+
+        self._fh, self._ncols = fh, ncols
+        self._mod = native.load()
+        self._row_format = ",".join(["%.9g"] * ncols) + "\n"
+        self._queue: "queue.Queue[array.array | None]" = queue.Queue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="run-log writer", daemon=True)
+        self._thread.start()
+
+    def put(self, batch: array.array) -> None:
+        self._raise_if_failed()
+        self._queue.put(batch)
+
+    def drain(self) -> None:
+        self._queue.join()
+        self._raise_if_failed()
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        self._raise_if_failed()
+
+    def _raise_if_failed(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise OSError(f"writing steps.csv failed: {err}") from err
+
+    def _run(self) -> None:
+        while True:
+            batch = self._queue.get()
+            try:
+                if batch is None:
+                    return
+                if self._error is None:
+                    self._fh.write(self.format(batch))
+                    self._fh.flush()
+            except Exception as exc:  # noqa: BLE001 (reported to the loop's thread)
+                self._error = exc
+            finally:
+                self._queue.task_done()
+
+    def format(self, batch: array.array) -> bytes:
+        """The CSV lines of a batch: the compiled formatter, else Python's %-format (the same text)."""
+        rows = len(batch) // self._ncols
+        if self._mod is not None:
+            ffi, lib = self._mod.ffi, self._mod.lib
+            cap = 32 * len(batch) + 1
+            out = ffi.new("char[]", cap)
+            n = lib.rowfmt_csv(ffi.from_buffer("double[]", batch), rows, self._ncols, out, cap)
+            return ffi.buffer(out, n)[:]
+        fmt, k = self._row_format, self._ncols
+        return "".join([fmt % tuple(batch[i * k:(i + 1) * k]) for i in range(rows)]).encode()
 
 
 def _plain(obj: Any) -> Any:

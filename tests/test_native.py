@@ -1,0 +1,86 @@
+"""The compiled helpers (sim/native, host/native) against their pure-Python references, on the
+same commit: the plant's RK4 step, the firmware model (the board's C state machine behind the
+simulated wire) and the run log's CSV formatter. ``make setup`` builds them; a missing build
+fails here rather than silently testing Python against itself."""
+
+from __future__ import annotations
+
+import array
+import math
+import random
+
+import numpy as np
+import pytest
+
+from host.model import load_profile
+from sim.plant import PaperDisturbance, Plant, no_disturbance
+
+
+def test_the_compiled_helpers_are_built():
+    from host import native as host_native
+    from sim import native as sim_native
+
+    assert sim_native.load() is not None, "sim/native is not built: run 'make setup'"
+    assert host_native.load() is not None, "host/native is not built: run 'make setup'"
+
+
+@pytest.mark.parametrize("profile, disturbance, step_s", [("paper", PaperDisturbance(), 1e-3),
+                                                          ("bench", no_disturbance, 0.01)])
+def test_compiled_plant_step_equals_the_python_step(profile, disturbance, step_s):
+    """Torque drive with the paper's disturbance, and the DC motor (8-bit PWM rounding, dead band,
+    back-EMF) with friction: random duties (beyond ±1, to exercise the clamp), random advance
+    lengths (several sub-steps and partial ones)."""
+    prof = load_profile(profile)
+    fast = Plant(prof, np.array([1.0, 0.0, 0.3]), np.array([0.2, -0.5]), disturbance, step_s, native=True)
+    ref = Plant(prof, np.array([1.0, 0.0, 0.3]), np.array([0.2, -0.5]), disturbance, step_s, native=False)
+    assert fast.native and not ref.native
+    rng = random.Random(3)
+    t = 0.0
+    for _ in range(1500):
+        duty = (rng.uniform(-1.3, 1.3), rng.uniform(-1.3, 1.3))
+        t += rng.choice((step_s, step_s / 3, 2.5 * step_s))
+        fast.advance(t, duty)
+        ref.advance(t, duty)
+        assert fast.state() == pytest.approx(ref.state(), abs=1e-12, rel=0)
+        assert tuple(fast.last_torque_nm) == pytest.approx(tuple(ref.last_torque_nm), abs=1e-12, rel=0)
+    assert fast.t_s == ref.t_s
+    assert fast.pose_at(t - 0.5 * step_s) == ref.pose_at(t - 0.5 * step_s)
+    assert abs(ref.state()[3]) > 0.05  # it moved: the comparison is not of two resting robots
+
+
+def test_a_disturbance_the_compiled_step_does_not_know_runs_in_python():
+    plant = Plant(load_profile("paper"), np.zeros(3), disturbance=lambda t, q: (1.0, 0.0, 0.0))
+    assert not plant.native
+    plant.advance(0.1, (0.0, 0.0))
+    assert plant.state()[3] < 0  # pushed backwards along x (θ = 0) by the 1 N force
+
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, math.nan, -math.nan, math.inf, -math.inf, 1e-300, 5e-324, 1.7976931348623157e308,
+           123456789.0, 1234567890.5, 0.1, 2.5e-5, 99999999.95, 0.000123456789012]
+
+
+def test_compiled_row_formatter_writes_what_python_writes():
+    from host.runlog import STEP_COLUMNS, _RowWriter
+
+    class Sink:
+        def write(self, b):  # noqa: ANN001
+            pass
+
+        def flush(self):
+            pass
+
+    writer = _RowWriter(Sink(), len(STEP_COLUMNS))
+    try:
+        assert writer._mod is not None
+        rng = random.Random(5)
+        values = SPECIAL + [rng.uniform(-1e3, 1e3) for _ in range(500)] + \
+            [math.ldexp(rng.random(), rng.randint(-1070, 1020)) * rng.choice((1, -1)) for _ in range(2000)]
+        while len(values) % len(STEP_COLUMNS):
+            values.append(rng.gauss(0, 1))
+        batch = array.array("d", values)
+        compiled = writer.format(batch)
+        writer._mod = None
+        assert compiled == writer.format(batch)
+        assert compiled.count(b"\n") == len(values) // len(STEP_COLUMNS)
+    finally:
+        writer.close()
