@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from host.model import Actuator, RobotGeometry
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StateEstimate:
     t_s: float
     q: np.ndarray
@@ -30,34 +30,42 @@ class StateEstimate:
     valid: bool = True  # False while the pose is unknown (marker lost)
 
 
-StateFn = Callable[[], tuple[np.ndarray, np.ndarray]]  # () -> (q, ν), true state now
+StateFn = Callable[[], tuple[float, float, float, float, float]]  # () -> (x, y, θ, v, ω), the true state now
 
 
 class BackwardDifference:
     """q̈ over the last control period from successive q̇ (what TDE's eq. (11) needs)."""
 
     def __init__(self) -> None:
-        self._prev: tuple[float, np.ndarray] | None = None
+        self._prev: tuple[float, tuple[float, float, float]] | None = None
 
-    def __call__(self, t_s: float, q_dot: np.ndarray) -> np.ndarray:
+    def __call__(self, t_s: float, q_dot) -> np.ndarray:  # noqa: ANN001 (3 floats or an array)
+        return np.array(self.floats(t_s, tuple(float(v) for v in q_dot)))
+
+    def floats(self, t_s: float, q_dot: tuple[float, float, float]) -> tuple[float, float, float]:
         prev, self._prev = self._prev, (t_s, q_dot)
         if prev is None or t_s <= prev[0]:
-            return np.zeros(3)
-        return (q_dot - prev[1]) / (t_s - prev[0])
+            return (0.0, 0.0, 0.0)
+        dt, (a, b, c) = t_s - prev[0], prev[1]
+        return ((q_dot[0] - a) / dt, (q_dot[1] - b) / dt, (q_dot[2] - c) / dt)
 
 
 class StateFeedbackEstimator:
+    """The true state; scalar arithmetic, as it runs every step (q̇ = S(q) ν, eq. (3))."""
+
     def __init__(self, state_fn: StateFn, com_offset_m: float) -> None:
         self.state_fn = state_fn
         self.d_m = com_offset_m
         self._accel = BackwardDifference()
 
     def estimate(self, t_s: float) -> StateEstimate:
-        q, nu = self.state_fn()
-        q_dot = velocity_map(q[2], self.d_m) @ nu
-        return StateEstimate(t_s, q.copy(), nu.copy(), q_dot, self._accel(t_s, q_dot))
+        x, y, th, v, w = self.state_fn()
+        c, s, d = math.cos(th), math.sin(th), self.d_m
+        q_dot = (c * v - d * s * w, s * v + d * c * w, w)
+        return StateEstimate(t_s, np.array((x, y, th)), np.array((v, w)), np.array(q_dot),
+                             np.array(self._accel.floats(t_s, q_dot)))
 
-    def command_sent(self, t_s: float, duty: np.ndarray) -> None:
+    def command_sent(self, t_s: float, duty) -> None:  # noqa: ANN001
         """True state needs no input history."""
 
 

@@ -29,15 +29,18 @@ from host.actuation import Actuation
 from host.control.base import ControlInput, Controller
 from host.estimator import StateEstimate
 from host.interfaces import Clock, FirmwareState, Link, Pose2D, WheelDuty
-from host.metrics import summarise, timing_summary
+from host.loopstats import TimingStats
+from host.metrics import summarise
 from host.observers import notify
-from host.model import RobotGeometry, wheel_speeds
+from host.model import RobotGeometry
 from host.runlog import STEP_COLUMNS, RunLog
 from host.scenario import Arena
 from host.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 _NAN3 = (math.nan, math.nan, math.nan)
+_TWO_PI = 2 * math.pi
+_ZERO_DUTY = WheelDuty.zero()
 
 
 # sees every step's row (STEP_COLUMNS) after it is logged: progress, live view; must return
@@ -127,8 +130,9 @@ class ControlLoop:
         # every step's row, flat: an array of doubles is invisible to the garbage collector,
         # where a list of lists would make each collection walk the whole run
         self._rows = array.array("d")
-        self.host_ms: list[float] = []  # wall time from tick to command written
-        self.tick_times: list[float] = []
+        # host_ms (wall time from the tick or frame to the command written), latency, period: fixed memory
+        self.timing = TimingStats(config.period_s)
+        self._wheel = (geometry.half_track_m, geometry.wheel_radius_m)
         self.stop_reason = "completed"
         self.stop_requested = False
         self.events: dict[str, int] = {"tracking_lost": 0, "link_lost": 0, "link_not_armed": 0,
@@ -171,7 +175,7 @@ class ControlLoop:
         table = np.frombuffer(self._rows, dtype=float).reshape(-1, len(STEP_COLUMNS))
         cols = {name: table[:, i] for i, name in enumerate(STEP_COLUMNS)}
         summary = summarise(cols, cfg.settle_s)
-        summary.update(timing_summary(cols, self.host_ms, self.tick_times, cfg.period_s))
+        summary.update(self.timing.summary())
         summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if len(table) else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")
         summary["stop_reason"] = self.stop_reason
@@ -230,20 +234,24 @@ class ControlLoop:
         return True
 
     def _step(self, t: float, t0: float) -> bool:
-        """One control instant; False ends the run."""
+        """One control instant; False ends the run. Scalar work on plain floats where it can
+        (``host bench control`` measures the step); the row is handed to the run log, which
+        formats and writes it on its own thread."""
         wall_start = time.perf_counter()
         cfg = self.config
         est = self.estimator.estimate(t + t0)  # the estimator works in clock time, like the frames
         telemetry = self.link.latest_telemetry()
         if telemetry is not None:
             self.actuation.set_supply_voltage(telemetry.battery_v)
-        if est.valid and cfg.arena is not None and self._outside_arena(est.q):
+        q = est.q.tolist()
+        if est.valid and cfg.arena is not None and self._outside_arena(q):
             self.stop_reason = "arena edge"
-            self.run_log.event(t, f"robot at ({est.q[0]:.3f}, {est.q[1]:.3f}) m reached the arena margin: stopped")
+            self.run_log.event(t, f"robot at ({q[0]:.3f}, {q[1]:.3f}) m reached the arena margin: stopped")
             return False
-        duty = WheelDuty.zero()
-        torque, requested = (0.0, 0.0), (math.nan, math.nan)
-        s, k_hat = list(_NAN3), list(_NAN3)
+        duty = _ZERO_DUTY
+        tau_r = tau_l = 0.0
+        req_r = req_l = math.nan
+        s = k_hat = _NAN3
         saturated = False
         moving = self._may_move(t, est, telemetry)
         # the reference waits while motion is held, so the robot resumes where it stopped
@@ -253,34 +261,34 @@ class ControlLoop:
         ref = self.trajectory.sample(self._ref_t)
         if moving:
             out = self.controller.step(ControlInput(t, est.q, est.nu, est.q_dot, est.q_ddot_prev, ref))
-            act = self.actuation.command(out, wheel_speeds(est.nu, self.geometry))
+            v, w = est.nu.tolist()
+            half_track, r = self._wheel
+            act = self.actuation.command(out, np.array(((v + half_track * w) / r, (v - half_track * w) / r)))
             self.controller.applied(act.torque_nm, act.saturated)
-            duty, torque, saturated = act.duty, act.torque_nm, act.saturated
+            duty, saturated = act.duty, act.saturated
+            tau_r, tau_l = (float(x) for x in act.torque_nm)
             if out.torque_nm is not None:
-                requested = out.torque_nm
-            s[: len(out.sliding_variable)] = out.sliding_variable.tolist()
-            k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
+                req_r, req_l = (float(x) for x in out.torque_nm)
+            s = (*out.sliding_variable.tolist(), math.nan, math.nan, math.nan)[:3]
+            k_hat = (*out.switching_gain.tolist(), math.nan, math.nan, math.nan)[:3]
         self.link.send_duty(duty)
-        self.estimator.command_sent(t + t0, np.array([duty.right, duty.left]))
+        self.estimator.command_sent(t + t0, (duty.right, duty.left))
         # host latency: from the frame's arrival (or the tick) to the command written
         arrival = self.arrival_wall_fn() if self.arrival_wall_fn else None
         start = arrival if arrival is not None and arrival >= wall_start - 1.0 else wall_start
         host_ms = (time.perf_counter() - start) * 1e3
-        self.host_ms.append(host_ms)
-        self.tick_times.append(t)
         capture = self.capture_time_fn() if self.capture_time_fn else None
         latency_ms = (t - (capture - t0)) * 1e3 if capture is not None else math.nan
+        self.timing.add(t, host_ms, latency_ms)
         truth = self.truth_fn(t + t0) if self.truth_fn is not None else None
-        q = est.q.tolist()
         measured = self.measured_fn() if self.measured_fn else None
         q_meas = (measured.x_m, measured.y_m, measured.theta_rad) if measured else (q if not self.measured_fn else _NAN3)
-        (x_ref, y_ref) = ref.position_m.tolist()
-        e_theta = math.remainder(ref.heading_rad - q[2], 2 * math.pi)
+        x_ref, y_ref = ref.position_m.tolist()
+        e_theta = math.remainder(ref.heading_rad - q[2], _TWO_PI)
         row = [t, *q_meas, *q,
                *((truth.x_m, truth.y_m, truth.theta_rad) if truth else _NAN3),
                x_ref, y_ref, ref.heading_rad, x_ref - q[0], y_ref - q[1], e_theta, *s, *k_hat,
-               float(torque[0]), float(torque[1]), float(requested[0]), float(requested[1]),
-               duty.right, duty.left, float(saturated), float(est.valid),
+               tau_r, tau_l, req_r, req_l, duty.right, duty.left, float(saturated), float(est.valid),
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
                telemetry.battery_v if telemetry is not None else math.nan, host_ms,
                (self.clock.now_s() - telemetry.receive_time_s) * 1e3 if telemetry is not None else math.nan]
@@ -290,7 +298,7 @@ class ControlLoop:
             notify(self.step_observers, row)
         return True
 
-    def _outside_arena(self, q: np.ndarray) -> bool:
+    def _outside_arena(self, q: Sequence[float]) -> bool:
         a = self.config.arena
         assert a is not None
-        return bool(abs(q[0]) > a.width_m / 2 - a.margin_m or abs(q[1]) > a.height_m / 2 - a.margin_m)
+        return abs(q[0]) > a.width_m / 2 - a.margin_m or abs(q[1]) > a.height_m / 2 - a.margin_m

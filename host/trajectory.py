@@ -10,12 +10,13 @@ The paper's circle prints θ_d = t, which violates the constraint unless d = 2 m
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ReferenceSample:
     position_m: np.ndarray  # p_d = [x, y]
     velocity_m_s: np.ndarray  # ṗ_d
@@ -49,31 +50,39 @@ class Trajectory:
     def __init__(self, config: TrajectoryConfig) -> None:
         self.config = config
         self.centre = np.asarray(config.centre_m, dtype=float)
+        self._centre = (float(self.centre[0]), float(self.centre[1]))
         self.rate_rad_s = config.speed_m_s / config.radius_m  # angular rate of the phase
         self.feasible = config.kind != "paper_circle"
 
     def sample(self, t_s: float) -> ReferenceSample:
+        """p_d, ṗ_d, p̈_d and θ_d at ``t_s``. Scalar arithmetic (math, not numpy on 2-vectors):
+        this runs every control step (tests/test_trajectory.py checks it against the same
+        formulas on numpy arrays)."""
         cfg = self.config
         R, w = cfg.radius_m, self.rate_rad_s * (-1.0 if cfg.clockwise else 1.0)
         ph = w * t_s
         if cfg.kind in ("paper_circle", "circle"):
             # x = R cos(wt), y = R sin(wt): the paper's reference with R = 2, w = 1
-            p = R * np.array([np.cos(ph), np.sin(ph)])
-            dp = R * w * np.array([-np.sin(ph), np.cos(ph)])
-            ddp = -R * w * w * np.array([np.cos(ph), np.sin(ph)])
+            c, s = math.cos(ph), math.sin(ph)
+            rw, rww = R * w, -R * w * w
+            p = (R * c, R * s)
+            dp = (rw * -s, rw * c)
+            ddp = (rww * c, rww * s)
         else:
             # Gerono lemniscate: x = R sin(wt), y = R sin(wt) cos(wt) = (R/2) sin(2wt)
-            p = R * np.array([np.sin(ph), 0.5 * np.sin(2 * ph)])
-            dp = R * w * np.array([np.cos(ph), np.cos(2 * ph)])
-            ddp = -R * w * w * np.array([np.sin(ph), 2.0 * np.sin(2 * ph)])
+            s1, s2 = math.sin(ph), math.sin(2 * ph)
+            rw, rww = R * w, -R * w * w
+            p = (R * s1, R * (0.5 * s2))
+            dp = (rw * math.cos(ph), rw * math.cos(2 * ph))
+            ddp = (rww * s1, rww * (2.0 * s2))
         if cfg.kind == "paper_circle":
             heading, rate, accel = ph, w, 0.0  # θ_d = t as printed (infeasible for d ≠ 2 m)
         else:
-            heading = float(np.arctan2(dp[1], dp[0]))
-            speed2 = float(dp @ dp)
-            rate = float((dp[0] * ddp[1] - dp[1] * ddp[0]) / speed2)
+            heading = math.atan2(dp[1], dp[0])
+            rate = (dp[0] * ddp[1] - dp[1] * ddp[0]) / (dp[0] * dp[0] + dp[1] * dp[1])
             accel = self._heading_accel(t_s, rate)
-        return ReferenceSample(self.centre + p, dp, ddp, heading, rate, accel)
+        cx, cy = self._centre
+        return ReferenceSample(np.array((cx + p[0], cy + p[1])), np.array(dp), np.array(ddp), heading, rate, accel)
 
     def _heading_accel(self, t_s: float, rate: float, h: float = 1e-4) -> float:
         if self.config.kind == "circle":
@@ -86,9 +95,10 @@ class Trajectory:
     def _rate_at(self, t_s: float) -> float:
         R, w = self.config.radius_m, self.rate_rad_s * (-1.0 if self.config.clockwise else 1.0)
         ph = w * t_s
-        dp = R * w * np.array([np.cos(ph), np.cos(2 * ph)])
-        ddp = -R * w * w * np.array([np.sin(ph), 2.0 * np.sin(2 * ph)])
-        return float((dp[0] * ddp[1] - dp[1] * ddp[0]) / (dp @ dp))
+        rw, rww = R * w, -R * w * w
+        dx, dy = rw * math.cos(ph), rw * math.cos(2 * ph)
+        ddx, ddy = rww * math.sin(ph), rww * (2.0 * math.sin(2 * ph))
+        return (dx * ddy - dy * ddx) / (dx * dx + dy * dy)
 
     def fits_in(self, half_width_m: float, half_height_m: float) -> bool:
         """True when the whole path lies inside a centred rectangle of the given half sizes."""

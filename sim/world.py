@@ -56,5 +56,6 @@ class SimWorld:
     def _advance(self, t_from: float, t_to: float) -> None:
         self.plant.advance(t_to, self.motor_output.motor_duty())
 
-    def true_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.plant.q, self.plant.nu
+    def true_state(self) -> tuple[float, float, float, float, float]:
+        """(x, y, θ, v, ω) now: the state feedback's source."""
+        return self.plant.state()

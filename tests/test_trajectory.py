@@ -45,3 +45,34 @@ def test_scaling_to_the_arena_shrinks_but_never_grows():
     assert scaled_to_arena(small, 2.0, 1.5, 0.1).radius_m == 0.3
     with pytest.raises(ValueError, match="margin"):
         scaled_to_arena(small, 0.1, 0.1, 0.1)
+
+
+def _numpy_reference(traj, t):
+    """The formulas on numpy 2-vectors, as the sampler had them before it went to scalars."""
+    cfg = traj.config
+    R, w = cfg.radius_m, traj.rate_rad_s * (-1.0 if cfg.clockwise else 1.0)
+    ph = w * t
+    if cfg.kind in ("paper_circle", "circle"):
+        p, dp = R * np.array([np.cos(ph), np.sin(ph)]), R * w * np.array([-np.sin(ph), np.cos(ph)])
+        ddp = -R * w * w * np.array([np.cos(ph), np.sin(ph)])
+    else:
+        p = R * np.array([np.sin(ph), 0.5 * np.sin(2 * ph)])
+        dp = R * w * np.array([np.cos(ph), np.cos(2 * ph)])
+        ddp = -R * w * w * np.array([np.sin(ph), 2.0 * np.sin(2 * ph)])
+    if cfg.kind == "paper_circle":
+        return traj.centre + p, dp, ddp, ph, w
+    return traj.centre + p, dp, ddp, float(np.arctan2(dp[1], dp[0])), float((dp[0] * ddp[1] - dp[1] * ddp[0]) / (dp @ dp))
+
+
+@pytest.mark.parametrize("kind", ["paper_circle", "circle", "figure_eight"])
+@pytest.mark.parametrize("clockwise", [False, True])
+def test_scalar_sampler_equals_the_numpy_formulas(kind, clockwise):
+    traj = Trajectory(TrajectoryConfig(kind, 0.7, 0.4, (0.3, -0.2), clockwise))
+    for t in np.linspace(0.0, 40.0, 401):
+        s = traj.sample(t)
+        p, dp, ddp, heading, rate = _numpy_reference(traj, t)
+        np.testing.assert_allclose(s.position_m, p, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(s.velocity_m_s, dp, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(s.acceleration_m_s2, ddp, rtol=0, atol=1e-12)
+        assert s.heading_rad == pytest.approx(heading, abs=1e-12)
+        assert s.heading_rate_rad_s == pytest.approx(rate, abs=1e-12)
