@@ -14,6 +14,7 @@ TARGETS = {
     "vision": "tracker and acquisition time against the tutorial pipeline, accuracy",
     "link": "commands per second, round-trip time and command-to-PWM latency in simavr",
     "sim": "real-time factor and host latency of the vision-in-the-loop sim",
+    "memory": "peak RSS of an hour's paper run at 1 kHz and an hour's vision sim (flat memory)",
     "view": "cost of the live view: real-time factor and host latency with a client watching, vs without",
 }
 

@@ -1,36 +1,42 @@
-"""``host bench control``: controller and plant step time, and the paper scenario's real-time factor.
+"""``host bench control``: the paper scenario's real-time factor, the step's cost, memory.
 
-Step times are medians over batches (µs per call); the reference for the plant is the same
-RK4 on numpy 2-vectors (the obvious implementation), so ``plant_speedup`` is a same-run ratio.
+Three variants of ``host run --sim --scenario paper --feedback state``, run in turn in each of
+``--repeats`` rounds (interleaved, so the machine's noise falls on all alike), as a user runs
+them (subprocesses, no progress output):
+
+* ``compiled``: the default: the compiled plant step and CSV formatter (``make setup``);
+* ``reference``: the same run on the pure-Python paths (``SIM_NATIVE=0 HOST_NATIVE=0``): the
+  reference the speed-up is a ratio against, round by round, and whose results must agree
+  (``max_result_difference``, over the summary's numbers);
+* ``firmware_model``: ``--firmware model``: the real C firmware core behind the simulated wire.
+
+Also the controller's and the plant's step alone (µs per call, median of interleaved batches).
+Reported: median with min–max of each, the children's peak RSS, the load average.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
-import subprocess
-import sys
 import time
-
-import numpy as np
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--repeats", type=int, default=7, help="batches per timing (median taken)")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds for the real-time factor")
+    p.add_argument("--repeats", type=int, default=3, help="rounds of interleaved runs (median taken; >= 3)")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
 
 
-def _median_us(fn, calls: int, repeats: int) -> float:
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        samples.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(samples)
+def _batch_us(fn, calls: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    return (time.perf_counter() - t0) / calls * 1e6
 
 
-def run(args: argparse.Namespace) -> dict:
+def _micro(repeats: int) -> dict:
+    import numpy as np
+
     from host.control import load_gains, make_controller
     from host.control.base import ControlInput
     from host.model import load_profile
@@ -38,10 +44,8 @@ def run(args: argparse.Namespace) -> dict:
     from sim.plant import PaperDisturbance, Plant
 
     profile = load_profile("paper")
-    gains = load_gains("paper")
-    ctrl = make_controller("tde-asmc", profile.geometry, gains, 1e-3)
-    traj = Trajectory(TrajectoryConfig("paper_circle", 2.0, 2.0))
-    ref = traj.sample(1.0)
+    ctrl = make_controller("tde-asmc", profile.geometry, load_gains("paper"), 1e-3)
+    ref = Trajectory(TrajectoryConfig("paper_circle", 2.0, 2.0)).sample(1.0)
     x = ControlInput(1.0, np.array([1.9, 0.1, 1.6]), np.array([1.9, 1.0]), np.array([0.1, 1.9, 1.0]),
                      np.array([0.01, -0.02, 0.0]), ref)
 
@@ -49,46 +53,63 @@ def run(args: argparse.Namespace) -> dict:
         out = ctrl.step(x)
         ctrl.applied(out.torque_nm, False)
 
-    plant = Plant(profile, np.array([1.0, 0.0, 0.0]), disturbance=PaperDisturbance())
-    duty = np.array([0.1, 0.12])
+    compiled = Plant(profile, np.array([1.0, 0.0, 0.0]), disturbance=PaperDisturbance(), native=None)
+    python = Plant(profile, np.array([1.0, 0.0, 0.0]), disturbance=PaperDisturbance(), native=False)
+    duty = (0.1, 0.12)
+    steps = {"controller": controller_step,
+             "plant": lambda: compiled.advance(compiled.t_s + 1e-3, duty),
+             "plant_python": lambda: python.advance(python.t_s + 1e-3, duty)}
+    samples: dict[str, list[float]] = {k: [] for k in steps}
+    for _ in range(max(3, repeats)):
+        for name, fn in steps.items():  # interleaved batches
+            samples[name].append(_batch_us(fn, 2000))
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    return {"controller_step_us": round(med["controller"], 2), "plant_step_us": round(med["plant"], 2),
+            "plant_step_python_us": round(med["plant_python"], 2),
+            "plant_speedup": round(med["plant_python"] / med["plant"], 2), "plant_compiled": compiled.native}
 
-    def plant_step() -> None:
-        plant.advance(plant.t_s + 1e-3, duty)
 
-    def reference_plant_step(state=[np.array([1.0, 0.0, 0.0]), np.zeros(2), 0.0]) -> None:
-        q, nu, t = state
-        h = 1e-3
-        f = lambda tt, qq, nn: plant.derivatives(tt, qq, nn, duty)[:2]  # noqa: E731
-        k1 = f(t, q, nu)
-        k2 = f(t + h / 2, q + h / 2 * k1[0], nu + h / 2 * k1[1])
-        k3 = f(t + h / 2, q + h / 2 * k2[0], nu + h / 2 * k2[1])
-        k4 = f(t + h, q + h * k3[0], nu + h * k3[1])
-        state[0] = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        state[1] = nu + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        state[2] = t + h
+def _max_difference(a: dict, b: dict) -> float:
+    """Largest |a − b| over the summary's numbers that do not depend on the wall clock."""
+    worst = 0.0
+    for key, va in a.items():
+        if key.startswith(("host_ms", "realtime", "deadlines")) or isinstance(va, bool) \
+                or not isinstance(va, (int, float)) or not isinstance(b.get(key), (int, float)):
+            continue
+        vb = b[key]
+        if math.isnan(va) and math.isnan(vb):
+            continue
+        worst = max(worst, abs(va - vb))
+    return worst
 
-    controller_us = _median_us(controller_step, 2000, args.repeats)
-    plant_us = _median_us(plant_step, 2000, args.repeats)
-    reference_us = _median_us(reference_plant_step, 1000, args.repeats)
 
-    # real-time factor of the whole run (loop, logging, metrics), as a user runs it
-    import json
-    import tempfile
+def run(args: argparse.Namespace) -> dict:
+    from host.cli.bench_runs import Variant, interleaved, load_average, spread
 
-    factors = []
-    for _ in range(3):  # the machine is noisy: the median of three runs
-        with tempfile.TemporaryDirectory() as tmp:
-            out = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "paper",
-                                  "--feedback", "state", "--duration", str(args.duration), "--json",
-                                  "--log", f"{tmp}/run"], capture_output=True, text=True, check=True)
-        factors.append(json.loads(out.stdout.strip().splitlines()[-1])["realtime_factor"])
+    paper = ["--scenario", "paper", "--feedback", "state"]
+    variants = [Variant("compiled", paper), Variant("reference", paper, {"SIM_NATIVE": "0", "HOST_NATIVE": "0"}),
+                Variant("firmware_model", paper + ["--firmware", "model"])]
+    load_before = load_average()
+    micro = _micro(args.repeats)
+    runs = interleaved(variants, args.duration, args.repeats)
+    rtf = {name: [r.summary["realtime_factor"] for r in rs] for name, rs in runs.items()}
+    period_us = runs["compiled"][0].summary["period_s"] * 1e6
+    ratios = [a / b for a, b in zip(rtf["compiled"], rtf["reference"])]
+    fast, ref = spread(rtf["compiled"]), spread(rtf["reference"])
+    fw = spread(rtf["firmware_model"])
     return {
-        "controller_step_us": round(controller_us, 2),
-        "plant_step_us": round(plant_us, 2),
-        "reference_plant_step_us": round(reference_us, 2),
-        "plant_speedup": round(reference_us / plant_us, 2),
-        "realtime_factor": round(statistics.median(factors), 2),
-        "realtime_factor_runs": [round(f, 2) for f in factors],
-        "sim_seconds": args.duration,
-        "goals": {"controller_step_us": "<= 20", "realtime_factor": ">= 20"},
+        "realtime_factor": fast["median"], "realtime_factor_min": fast["min"], "realtime_factor_max": fast["max"],
+        "realtime_factor_runs": fast["runs"],
+        "step_us": round(period_us / fast["median"], 2),  # the whole step: loop, plant, logging
+        "reference_realtime_factor": ref["median"], "reference_realtime_factor_runs": ref["runs"],
+        "speedup_vs_reference": spread(ratios)["median"], "speedup_vs_reference_runs": spread(ratios)["runs"],
+        "firmware_model_realtime_factor": fw["median"], "firmware_model_realtime_factor_min": fw["min"],
+        "firmware_model_realtime_factor_max": fw["max"], "firmware_model_step_us": round(period_us / fw["median"], 2),
+        "max_result_difference": _max_difference(runs["compiled"][0].summary, runs["reference"][0].summary),
+        "peak_rss_mb": round(max(r.peak_rss_mb for rs in runs.values() for r in rs), 1),
+        **micro,
+        "sim_seconds": args.duration, "repeats": max(1, args.repeats),
+        "load_average": {"before": load_before, "after": load_average()},
+        "goals": {"realtime_factor": ">= 30", "firmware_model_realtime_factor": ">= 15",
+                  "controller_step_us": "<= 20", "max_result_difference": "<= 1e-12", "peak_rss_mb": "<= 200"},
     }
