@@ -1,5 +1,8 @@
 """In-process model of the robot firmware, speaking the same bytes as the real one.
 
+:class:`FirmwareModel` runs the board's own C state machine (firmware/lib/fwcore) through the
+compiled sim/native module when it is built (``make setup``), else the Python port below.
+
 :class:`FwCore` is a line-by-line port of ``firmware/lib/fwcore/fwcore.c`` (the state machine:
 DISARMED / ARMED / FAILSAFE / FAULT, failsafe timer, PWM limit, slew, battery fault, telemetry)
 on top of the streaming decoder of ``host.link.protocol`` (a port of ``proto_rx_push``).
@@ -266,20 +269,49 @@ class _ModelTransport:
 
 
 class FirmwareModel:
-    """The firmware state machine on the virtual clock behind a pyserial-like transport."""
+    """The firmware state machine on the virtual clock behind a pyserial-like transport.
 
-    def __init__(self, clock: VirtualClock, config: Optional[FirmwareModelConfig] = None) -> None:
+    ``native`` (None: when built): the board's own C code (firmware/lib/fwcore and the frame
+    decoder of firmware/lib/protocol, with the wire in sim/native/fwsim.c, a line-by-line port
+    of the Python below), so the sim runs what the board runs, and fast. ``native=False`` runs
+    the Python port (:class:`FwCore` and :class:`host.link.protocol.FrameDecoder`): the
+    reference tests/test_native.py holds the compiled one to, byte for byte."""
+
+    def __init__(self, clock: VirtualClock, config: Optional[FirmwareModelConfig] = None,
+                 native: bool | None = None) -> None:
         self.config = config or FirmwareModelConfig()
         self._clock = clock
         self._byte_s = 10.0 / self.config.wire_baud
+        self._transport = _ModelTransport(self)
+        self.resets = 0
+        self._battery_mv = int(round(self.config.battery_v * 1000))
+        self._native = None
+        if native is not False:
+            from sim import native as compiled
+
+            mod = compiled.load()
+            if mod is None and native:
+                raise RuntimeError("the compiled firmware model is not built: run 'make setup'")
+            if mod is not None:
+                self._native = mod
+        self.native = self._native is not None
+        if self._native is not None:
+            import functools
+
+            ffi, lib = self._native.ffi, self._native.lib
+            self._lib, self._ffi = lib, ffi
+            self._sim = ffi.new("fwsim_t *")
+            self._duty = ffi.new("double[2]")
+            cfg = self.config
+            lib.fwsim_init(self._sim, clock.now_s(), self._byte_s, cfg.tx_ring_bytes, cfg.boot_delay_s, cfg.board,
+                           cfg.driver, self._battery_mv & U16)
+            clock.on_advance(functools.partial(lib.fwsim_advance, self._sim))
+            return
         self._to_fw: Deque[tuple[float, int]] = collections.deque()  # (arrival time, byte)
         self._to_host: Deque[tuple[float, int]] = collections.deque()
         self._last_in_t = -math.inf
         self._last_out_t = -math.inf
         self._event_t = clock.now_s()
-        self._transport = _ModelTransport(self)
-        self.resets = 0
-        self._battery_mv = int(round(self.config.battery_v * 1000))
         self._boot(clock.now_s(), RESET_PORF)
         clock.on_advance(self._advance)
 
@@ -288,28 +320,52 @@ class FirmwareModel:
     def transport(self) -> _ModelTransport:
         """The host end of the wire; after it was closed, a new one (the host restarted)."""
         if self._transport.closed:
-            self._to_host.clear()
+            if self._native is not None:
+                self._lib.fwsim_clear_to_host(self._sim)
+            else:
+                self._to_host.clear()
             self._transport = _ModelTransport(self)
         return self._transport
 
     def motor_duty(self) -> tuple[float, float]:
         """(right, left) in [-1, 1] as the H-bridge sees it: after limit, slew, 8-bit PWM."""
+        if self._native is not None:
+            self._lib.fwsim_motor_duty(self._sim, self._duty)
+            return (self._duty[0], self._duty[1])
         if not self._running:
             return (0.0, 0.0)
         return (self.core.applied[0] / P.PWM_MAX, self.core.applied[1] / P.PWM_MAX)
 
     @property
     def state(self) -> int:
-        return self.core.state
+        return self._sim.core.state if self._native is not None else self.core.state
+
+    @property
+    def lost_bytes(self) -> int:
+        """Bytes the compiled wire dropped because a queue was full (never in a normal run)."""
+        return int(self._sim.lost_bytes) if self._native is not None else 0
+
+    def lose_bytes_to_host(self) -> None:
+        """Every byte on its way to the host (sent or arrived, not yet read) is lost: a fault."""
+        if self._native is not None:
+            self._lib.fwsim_clear_to_host(self._sim)
+        else:
+            self._to_host.clear()
 
     def reset(self, cause: int = RESET_PORF) -> None:
         """Reset the board (DTR pulse, watchdog with ``cause=RESET_WDRF``): bytes in flight are lost."""
         self.resets += 1
+        if self._native is not None:
+            self._lib.fwsim_reset(self._sim, self._clock.now_s(), cause)
+            return
         self._to_fw.clear()
         self._boot(self._clock.now_s(), cause)
 
     def set_battery_v(self, volts: float) -> None:
         self._battery_mv = int(round(volts * 1000))
+        if self._native is not None:
+            self._lib.fwsim_set_battery(self._sim, self._battery_mv & U16)
+            return
         self.core.set_battery(self._battery_mv)
 
     # ------------------------------------------------------------------ internals
@@ -336,12 +392,17 @@ class FirmwareModel:
         return True
 
     def _host_write(self, data: bytes) -> None:
+        if self._native is not None:
+            self._lib.fwsim_host_write(self._sim, self._clock.now_s(), data, len(data))
+            return
         start = max(self._clock.now_s(), self._last_in_t)
         for i, b in enumerate(data):
             self._to_fw.append((start + (i + 1) * self._byte_s, b))
         self._last_in_t = start + len(data) * self._byte_s
 
     def _host_available(self) -> int:
+        if self._native is not None:
+            return self._lib.fwsim_host_available(self._sim, self._clock.now_s())
         now = self._clock.now_s() + 1e-12
         n = 0
         for t, _ in self._to_host:
@@ -351,6 +412,14 @@ class FirmwareModel:
         return n
 
     def _host_read(self, size: int) -> bytes:
+        if self._native is not None:
+            now = self._clock.now_s()
+            n = min(size, self._lib.fwsim_host_available(self._sim, now))
+            if n <= 0:
+                return b""
+            buf = self._ffi.new("uint8_t[]", n)
+            got = self._lib.fwsim_host_read(self._sim, now, buf, n)
+            return self._ffi.buffer(buf, got)[:]
         n = min(size, self._host_available())
         return bytes(self._to_host.popleft()[1] for _ in range(n))
 

@@ -84,3 +84,85 @@ def test_compiled_row_formatter_writes_what_python_writes():
         assert compiled.count(b"\n") == len(values) // len(STEP_COLUMNS)
     finally:
         writer.close()
+
+
+def _random_session(seed: int):
+    """Host-side bytes and clock steps of a session: good frames of every type, bad lengths and
+    ranges, corrupted CRCs, stray zeros, long silences (failsafe), battery changes, resets."""
+    import struct
+
+    from host.link import protocol as P
+
+    rng = random.Random(seed)
+    seq = 0
+
+    def payload() -> bytes:
+        nonlocal seq
+        seq = (seq + 1) & 0xFFFF
+        kind = rng.choice(["pwm"] * 6 + ["arm", "stop", "config", "telemetry", "ping", "hello", "badlen", "badtype"])
+        if kind == "pwm":
+            return struct.pack("<BHhh", P.MsgType.SET_PWM, seq, rng.randint(-300, 300), rng.randint(-300, 300))
+        if kind == "config":
+            cfg = P.Config(rng.choice([15, 50, 250]), rng.randint(0, 255), rng.choice([0, 0, 300, 5000]),
+                           rng.choice([0, 10, 20, 50]), rng.choice([0, 0, 6000, 8000]))
+            return struct.pack("<BH", P.MsgType.CONFIG, seq) + cfg.pack()
+        if kind == "ping":
+            return struct.pack("<BHI", P.MsgType.PING, seq, rng.getrandbits(32))
+        if kind == "badlen":
+            return struct.pack("<BHh", P.MsgType.SET_PWM, seq, 5)
+        if kind == "badtype":
+            return struct.pack("<BH", 0x55, seq)
+        code = {"arm": P.MsgType.ARM, "stop": P.MsgType.STOP, "telemetry": P.MsgType.GET_TELEMETRY,
+                "hello": P.MsgType.HELLO}[kind]
+        return struct.pack("<BH", code, seq)
+
+    for _ in range(700):
+        action = rng.random()
+        if action < 0.7:
+            wire = bytearray(P.frame(payload()))
+            if rng.random() < 0.05:
+                wire[rng.randrange(len(wire) - 1)] ^= 1 << rng.randrange(8)  # a flipped bit
+            if rng.random() < 0.05:
+                wire = b"\x00" + wire  # a resynchronising zero
+            yield "write", bytes(wire)
+        elif action < 0.75:
+            yield "battery", rng.choice([5.5, 7.4, 8.0])
+        elif action < 0.76:
+            yield "reset", rng.choice([0x01, 0x08])
+        yield "advance", rng.choice([0.0005, 0.001, 0.003, 0.01, 0.02, 0.3 if rng.random() < 0.05 else 0.002])
+        if rng.random() < 0.8:
+            yield "read", rng.choice([1, 7, 64, 4096])
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_compiled_firmware_model_speaks_the_same_bytes_as_the_python_port(seed):
+    """The board's C core behind the compiled wire against the Python port on the same session:
+    identical bytes to the host at identical times, identical motor duty and state throughout."""
+    from host.clock import VirtualClock
+    from sim.firmware_model import FirmwareModel
+
+    models = {}
+    for native in (True, False):
+        clock = VirtualClock(max_step_s=1e-3)
+        models[native] = (clock, FirmwareModel(clock, native=native))
+    assert models[True][1].native and not models[False][1].native
+    received = {True: bytearray(), False: bytearray()}
+    duties = set()
+    for op, arg in _random_session(seed):
+        seen = {}
+        for native, (clock, fw) in models.items():
+            if op == "write":
+                fw.transport.write(arg)
+            elif op == "battery":
+                fw.set_battery_v(arg)
+            elif op == "reset":
+                fw.reset(arg)
+            elif op == "advance":
+                clock.sleep_until(clock.now_s() + arg)
+            else:
+                received[native] += fw.transport.read(arg)
+            seen[native] = (fw.motor_duty(), fw.state, bytes(received[native]))
+        assert seen[True] == seen[False], f"after {op} {arg!r}"
+        duties.add(seen[True][0])
+    assert models[True][1].lost_bytes == 0
+    assert len(received[True]) > 2000 and len(duties) > 20  # the session drove the motors and talked

@@ -29,13 +29,14 @@ class Backend:
         return ProtocolLink(self.fw.transport, LinkConfig(**cfg), self.clock, threaded=False)
 
 
-@pytest.fixture(params=["model", pytest.param("avr", marks=pytest.mark.avr)])
+@pytest.fixture(params=["model", "model-python", pytest.param("avr", marks=pytest.mark.avr)])
 def backend(request):
     clock = VirtualClock()
-    if request.param == "model":
+    if request.param.startswith("model"):
         from sim.firmware_model import FirmwareModel
 
-        yield Backend("model", clock, FirmwareModel(clock))
+        # the compiled model (the board's C core) and its Python port: both must behave alike
+        yield Backend("model", clock, FirmwareModel(clock, native=request.param == "model"))
         return
     request.getfixturevalue("built_firmware")
     from sim.avr import AvrFirmware

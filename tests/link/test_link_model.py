@@ -93,7 +93,7 @@ def test_telemetry_loss_is_counted():
     link.latest_telemetry()
     model.transport.reset_input_buffer()  # bytes lost on the way (never reach the link)
     clock.sleep_until(clock.now_s() + 0.05)
-    model._to_host.clear()
+    model.lose_bytes_to_host()
     clock.sleep_until(clock.now_s() + 0.1)
     link.latest_telemetry()
     assert link.stats()["telemetry_lost"] >= 4
