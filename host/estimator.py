@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from host.model import velocity_map
 
 if TYPE_CHECKING:
     from host.model import Actuator, RobotGeometry
@@ -143,7 +142,7 @@ class VisionEstimator:
         self.config = config
         self.measurements = measurements
         self._inputs: list[tuple[float, np.ndarray]] = [(-1e9, np.zeros(2))]  # (t takes effect, duty)
-        self._anchor: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, X, P) at last fusion
+        self._anchor: tuple[float, tuple, np.ndarray] | None = None  # (t, X as 7 floats, P) at last fusion
         self._last_accept_s = -1e9
         self._rejects = 0
         self.accepted_in_a_row = 0
@@ -170,19 +169,19 @@ class VisionEstimator:
         self.model.supply_v = volts
 
     # ----------------------------------------------------------- the filter
-    def _f(self, X: np.ndarray, b_input: np.ndarray) -> np.ndarray:
-        """Ẋ for the input term b(duty) (computed once per input segment); scalar arithmetic,
-        as this runs twice per prediction step."""
-        _, _, th, v, w, b_v, b_w = X.tolist()
+    def _f(self, X: tuple, b_input: list[float]) -> tuple:
+        """Ẋ for the input term b(duty) (computed once per input segment); scalar arithmetic on
+        the state's 7 floats, as this runs twice per prediction step."""
+        _, _, th, v, w, b_v, b_w = X
         c, s = math.cos(th), math.sin(th)
         (a00, a01), (a10, a11) = self._a
         d = self.d_m
-        return np.array([v * c - d * s * w, v * s + d * c * w, w,
-                         a00 * v + a01 * w + b_input[0] + b_v, a10 * v + a11 * w + b_input[1] + b_w, 0.0, 0.0])
+        return (v * c - d * s * w, v * s + d * c * w, w,
+                a00 * v + a01 * w + b_input[0] + b_v, a10 * v + a11 * w + b_input[1] + b_w, 0.0, 0.0)
 
-    def _transition(self, X: np.ndarray, h: float) -> np.ndarray:
+    def _transition(self, X: tuple, h: float) -> np.ndarray:
         """F = I + h ∂f/∂X (first order): only the kinematic rows depend on the state."""
-        _, _, th, v, w, _, _ = X.tolist()
+        _, _, th, v, w, _, _ = X
         d = self.d_m
         c, s = math.cos(th), math.sin(th)
         F = self._f_const_h.get(h)
@@ -197,24 +196,27 @@ class VisionEstimator:
         F[1, 2], F[1, 3], F[1, 4] = h * (v * c - d * s * w), h * s, h * d * c
         return F
 
-    def _propagate(self, t0: float, X: np.ndarray, P: np.ndarray | None, t1: float
-                   ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Integrate from t0 to t1 through the input history (Heun steps; P by F P Fᵀ + Q h)."""
+    def _propagate(self, t0: float, X: tuple, P: np.ndarray | None, t1: float
+                   ) -> tuple[tuple, np.ndarray | None]:
+        """Integrate the state (7 floats) from t0 to t1 through the input history (Heun steps;
+        P by F P Fᵀ + Q h, in numpy: a 7×7 product is where numpy pays off)."""
         t = t0
         inputs = self._inputs
         i = max(0, _last_index_at_or_before(inputs, t0))
+        f = self._f
         while t < t1 - 1e-12:
             b_input = self.model.b_vector(inputs[i][1]).tolist()
             seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
             t_stop = min(t1, seg_end)
             while t < t_stop - 1e-12:
                 h = min(self.config.max_step_s, t_stop - t)
-                k1 = self._f(X, b_input)
-                k2 = self._f(X + h * k1, b_input)
+                k1 = f(X, b_input)
+                k2 = f(tuple([x + h * k for x, k in zip(X, k1)]), b_input)
                 if P is not None:
                     F = self._transition(X, h)
                     P = F @ P @ F.T + self._q_mat * h
-                X = X + 0.5 * h * (k1 + k2)
+                hh = 0.5 * h
+                X = tuple([x + hh * (a + b) for x, a, b in zip(X, k1, k2)])
                 t += h
             if t_stop == seg_end:
                 i += 1
@@ -231,7 +233,7 @@ class VisionEstimator:
         if self._anchor is None or self._rejects >= c.reacquire_after_rejects:
             if self._anchor is not None:
                 self.stats["reacquired"] += 1
-            X = np.array([*z, 0.0, 0.0, 0.0, 0.0])
+            X = (float(z[0]), float(z[1]), float(z[2]), 0.0, 0.0, 0.0, 0.0)
             P = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2,
                          0.3**2, 2.0**2, 1.0**2, 10.0**2])
             self._anchor, self._rejects = (t_m, X, P), 0
@@ -244,7 +246,7 @@ class VisionEstimator:
             return
         X, P = self._propagate(t_a, X, P, t_m)
         assert P is not None
-        innovation = z - X[:3]
+        innovation = z - np.array(X[:3])
         innovation[2] = math.remainder(innovation[2], 2 * math.pi)
         S = P[:3, :3] + self._r
         d2 = float(innovation @ np.linalg.solve(S, innovation))
@@ -255,7 +257,7 @@ class VisionEstimator:
             self._anchor = (t_m, X, P)  # keep predicting, unfused
             return
         K = P[:, :3] @ np.linalg.inv(S)
-        X = X + K @ innovation
+        X = tuple((np.array(X) + K @ innovation).tolist())
         P = (_EYE7 - K @ _H) @ P
         self._anchor = (t_m, X, P)
         self._rejects = 0
@@ -274,16 +276,18 @@ class VisionEstimator:
         # never extrapolate further than max_age past the last fusion: beyond it the pose is unknown
         horizon = min(t_s + self.config.command_delay_s, t_a + self.config.max_age_s)
         X, _ = self._propagate(t_a, X, None, horizon)
-        q, nu = X[:3].copy(), X[3:5].copy()
-        q_dot = velocity_map(q[2], self.d_m) @ nu
-        q_ddot = self._accel(t_s, q_dot)
+        x, y, th, v, w = X[:5]
+        c, s, d = math.cos(th), math.sin(th), self.d_m
+        q_dot = (c * v - d * s * w, s * v + d * c * w, w)  # S(q) ν, eq. (3)
+        q_ddot = self._accel.floats(t_s, q_dot)
         valid = (t_s - self._last_accept_s) <= self.config.max_age_s
-        return StateEstimate(t_s, q, nu, q_dot, q_ddot, valid=valid)
+        return StateEstimate(t_s, np.array((x, y, th)), np.array((v, w)), np.array(q_dot), np.array(q_ddot),
+                             valid=valid)
 
     @property
     def lumped_acceleration(self) -> np.ndarray:
         """The filter's estimate of what the nominal model misses, [b_v, b_ω]."""
-        return self._anchor[1][5:7].copy() if self._anchor else np.zeros(2)
+        return np.array(self._anchor[1][5:7]) if self._anchor else np.zeros(2)
 
 
 def _last_index_at_or_before(inputs: list[tuple[float, np.ndarray]], t: float) -> int:

@@ -14,7 +14,7 @@ FRAME_S, LATENCY_S, SIGMA_M, SIGMA_RAD = 1 / 30, 0.060, 0.0015, 0.01
 
 
 def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_rad=SIGMA_RAD),
-         frames=450, outlier_every=0, blackout=None, seed=0):
+         frames=450, outlier_every=0, blackout=None, seed=0, estimator_cls=VisionEstimator):
     """Drive the bench plant open loop with varying duties; a camera sees it 60 ms late."""
     prof, gains = load_profile("bench"), load_gains("bench")
     g = prof.geometry
@@ -31,7 +31,7 @@ def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_r
             out.append(queue.pop(0)[1])
         return out
 
-    est = VisionEstimator(model, g.com_offset_m, estimator_cfg, arrived)
+    est = estimator_cls(model, g.com_offset_m, estimator_cfg, arrived)
     duty = np.zeros(2)
     rows = []
     for k in range(frames):
@@ -51,6 +51,8 @@ def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_r
         duty = np.array([0.6 + 0.3 * math.sin(0.5 * t), 0.6 + 0.3 * math.cos(0.7 * t)])
         est.command_sent(t, duty)
         plant.advance(t + FRAME_S, duty)
+        if hasattr(est, "seen"):  # the scalar-vs-numpy test records every estimate
+            est.seen.append([*e.q, *e.nu, *e.q_dot, *e.q_ddot_prev, float(e.valid)])
         rows.append((k, e.valid, math.hypot(e.q[0] - truth.x_m, e.q[1] - truth.y_m),
                      abs(math.remainder(e.q[2] - truth.theta_rad, 2 * math.pi)), abs(e.nu[0] - truth_nu[0]),
                      math.hypot(delayed.x_m - truth.x_m, delayed.y_m - truth.y_m)))
@@ -80,3 +82,55 @@ def test_blackout_invalidates_then_reacquires():
     valid = r[:, 1].astype(bool)
     assert valid[190] and not valid[235]  # stale after max_age_s
     assert valid[260] and r[270, 2] < 0.005  # back and accurate
+
+
+class _NumpyPrediction(VisionEstimator):
+    """The prediction as it was on numpy 7-vectors (the reference for the scalar one)."""
+
+    def _f(self, X, b_input):
+        _, _, th, v, w, b_v, b_w = [float(x) for x in X]
+        c, s = math.cos(th), math.sin(th)
+        a = self.model.a_matrix
+        d = self.d_m
+        return np.array([v * c - d * s * w, v * s + d * c * w, w, a[0, 0] * v + a[0, 1] * w + b_input[0] + b_v,
+                         a[1, 0] * v + a[1, 1] * w + b_input[1] + b_w, 0.0, 0.0])
+
+    def _propagate(self, t0, X, P, t1):
+        t, X = t0, np.array(X, float)
+        inputs = self._inputs
+        i = max(0, len([u for u in inputs if u[0] <= t0]) - 1)
+        while t < t1 - 1e-12:
+            b_input = self.model.b_vector(inputs[i][1])
+            seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
+            t_stop = min(t1, seg_end)
+            while t < t_stop - 1e-12:
+                h = min(self.config.max_step_s, t_stop - t)
+                k1 = self._f(X, b_input)
+                k2 = self._f(X + h * k1, b_input)
+                if P is not None:
+                    F = self._transition(tuple(X.tolist()), h)
+                    P = F @ P @ F.T + self._q_mat * h
+                X = X + 0.5 * h * (k1 + k2)
+                t += h
+            if t_stop == seg_end:
+                i += 1
+        return tuple(X.tolist()), P
+
+
+def test_scalar_prediction_equals_the_numpy_one():
+    """The EKF's prediction on plain floats against the same equations on numpy arrays: every
+    estimate of an open-loop run with outliers and a blackout agrees within 1e-12."""
+
+    class Scalar(VisionEstimator):
+        seen: list
+
+    class Numpy(_NumpyPrediction):
+        seen: list
+
+    Scalar.seen, Numpy.seen = [], []
+    for cls in (Scalar, Numpy):
+        _run(outlier_every=40, blackout=(200, 230), frames=300, estimator_cls=cls)
+    a, b = np.array(Scalar.seen), np.array(Numpy.seen)
+    assert a.shape == b.shape == (300, 12) and np.isfinite(a[50:]).all()
+    assert a[:, 11].min() == 0 and a[:, 11].max() == 1  # the blackout invalidated, then it came back
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
