@@ -166,3 +166,56 @@ def test_compiled_firmware_model_speaks_the_same_bytes_as_the_python_port(seed):
         duties.add(seen[True][0])
     assert models[True][1].lost_bytes == 0
     assert len(received[True]) > 2000 and len(duties) > 20  # the session drove the motors and talked
+
+
+def _loop_rows(tmp_path, argv, native: bool, monkeypatch) -> tuple[np.ndarray, dict]:
+    """Every step's row (full doubles, as the observers see them) of ``host run --sim ARGV``,
+    composed as the CLI composes it, on the compiled or on the pure-Python paths."""
+    from host.cli import parse_args
+    from host.cli.compose import compose_sim
+    from host.cli.run import drive, resolve_spec
+    from host.runlog import STEP_COLUMNS
+
+    for env in ("SIM_NATIVE", "HOST_NATIVE"):
+        monkeypatch.setenv(env, "1" if native else "0")
+    args = parse_args(["run", "--sim", *argv])
+    spec = resolve_spec(args)
+    ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
+                       args.fault, spec.host_actuator, args.firmware)
+    assert ends.world.plant.native is native
+    rows: list[list[float]] = []
+
+    def attach(loop, folder):  # noqa: ANN001
+        loop.step_observers.append(lambda row: rows.append(list(row)))
+        return []
+
+    try:
+        summary, _ = drive(spec, ends, tmp_path / ("compiled" if native else "python"), attach)
+    finally:
+        ends.close()
+    table = np.array(rows)
+    table[:, STEP_COLUMNS.index("host_ms")] = 0.0  # the one wall-clock column
+    return table, summary
+
+
+@pytest.mark.parametrize("argv", [
+    ["--scenario", "paper", "--duration", "1.5"],
+    ["--scenario", "paper", "--duration", "1.0", "--firmware", "model"],
+    pytest.param(["--scenario", "bench", "--duration", "4"], id="bench-vision-firmware-model"),
+], ids=["paper", "paper-firmware-model", "bench-vision-firmware-model"])
+def test_compiled_run_equals_the_pure_python_run(tmp_path, monkeypatch, argv):
+    """The whole loop on the compiled paths (plant step, C firmware core, CSV formatter) against
+    the pure-Python reference on this commit: every logged value of every step within 1e-12,
+    and the same CSV."""
+    from host.runlog import read_steps
+
+    fast, s_fast = _loop_rows(tmp_path, argv, True, monkeypatch)
+    ref, s_ref = _loop_rows(tmp_path, argv, False, monkeypatch)
+    assert fast.shape == ref.shape and len(fast) > 100
+    assert np.isfinite(fast[:, 1:4]).any() and np.nanmax(np.abs(fast[:, 22:24])) > 0  # it drove
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12, equal_nan=True)
+    assert s_fast["rms_position_error_m"] == pytest.approx(s_ref["rms_position_error_m"], abs=1e-12, rel=0)
+    csv_fast, csv_ref = read_steps(tmp_path / "compiled"), read_steps(tmp_path / "python")
+    for key in csv_fast:
+        if key != "host_ms":
+            np.testing.assert_array_equal(csv_fast[key], csv_ref[key], err_msg=key)
