@@ -31,7 +31,7 @@ def saturate_wheels(values: np.ndarray, limit: float) -> tuple[np.ndarray, bool]
     return np.array([a * k, b * k]), True
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ActuationResult:
     duty: WheelDuty
     torque_nm: np.ndarray  # what the duty will produce (the model's best estimate)

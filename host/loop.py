@@ -266,9 +266,9 @@ class ControlLoop:
             act = self.actuation.command(out, np.array(((v + half_track * w) / r, (v - half_track * w) / r)))
             self.controller.applied(act.torque_nm, act.saturated)
             duty, saturated = act.duty, act.saturated
-            tau_r, tau_l = (float(x) for x in act.torque_nm)
+            tau_r, tau_l = np.asarray(act.torque_nm, float).tolist()
             if out.torque_nm is not None:
-                req_r, req_l = (float(x) for x in out.torque_nm)
+                req_r, req_l = np.asarray(out.torque_nm, float).tolist()
             s = (*out.sliding_variable.tolist(), math.nan, math.nan, math.nan)[:3]
             k_hat = (*out.switching_gain.tolist(), math.nan, math.nan, math.nan)[:3]
         self.link.send_duty(duty)

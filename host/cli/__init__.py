@@ -11,11 +11,18 @@ exit status 2, no traceback.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
-import sys
-from typing import Sequence
+import os
+
+# One BLAS thread: the loop's vectors are tiny, and OpenBLAS's worker would spin on the other
+# core (≈ 4 µs per 1 kHz step in issue 14's profile) that the run-log writer and the OS need. Set
+# before anything imports numpy; an explicit setting in the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
+from typing import Sequence  # noqa: E402
 
 # subcommand -> module (relative to this package)
 SUBCOMMANDS: dict[str, str] = {
