@@ -101,6 +101,7 @@ class LinearInputModel:
         self.actuator = actuator
         r, L = geometry.wheel_radius_m, geometry.half_track_m
         self._input = np.linalg.solve(m_bar_nu, reduced_input_matrix(geometry))  # M̄_ν⁻¹ SᵀB
+        self._input_rows = tuple(tuple(row) for row in self._input.tolist())
         wheel = np.array([[1.0, L], [1.0, -L]]) / r  # ω_wheel = W ν
         if actuator.kind == "dc_motor":
             m = actuator.motor
@@ -110,6 +111,21 @@ class LinearInputModel:
         else:
             self.a_matrix = np.zeros((2, 2))
         self.supply_v = actuator.motor.supply_v if actuator.motor else 0.0
+
+    def b_floats(self, duty_r: float, duty_l: float) -> tuple[float, float]:
+        """:meth:`b_vector` on plain floats (the prediction calls it once per input segment)."""
+        (i00, i01), (i10, i11) = self._input_rows
+        act = self.actuator
+        dr = 1.0 if duty_r > 1.0 else (-1.0 if duty_r < -1.0 else duty_r)
+        dl = 1.0 if duty_l > 1.0 else (-1.0 if duty_l < -1.0 else duty_l)
+        if act.kind == "torque":
+            ur, ul = dr * act.torque_limit_nm, dl * act.torque_limit_nm
+        else:
+            drop, gain = act.motor.driver_drop_v, self._volts_gain  # type: ignore[union-attr]
+            vr, vl = abs(dr) * self.supply_v - drop, abs(dl) * self.supply_v - drop
+            ur = gain * (math.copysign(vr, dr) if vr > 0.0 and dr != 0.0 else 0.0)
+            ul = gain * (math.copysign(vl, dl) if vl > 0.0 and dl != 0.0 else 0.0)
+        return (i00 * ur + i01 * ul, i10 * ur + i11 * ul)
 
     def b_vector(self, duty: np.ndarray) -> np.ndarray:
         act = self.actuator
@@ -141,7 +157,7 @@ class VisionEstimator:
         self.d_m = com_offset_m
         self.config = config
         self.measurements = measurements
-        self._inputs: list[tuple[float, np.ndarray]] = [(-1e9, np.zeros(2))]  # (t takes effect, duty)
+        self._inputs: list[tuple[float, tuple[float, float]]] = [(-1e9, (0.0, 0.0))]  # (t takes effect, duty)
         self._anchor: tuple[float, tuple, np.ndarray] | None = None  # (t, X as 7 floats, P) at last fusion
         self._last_accept_s = -1e9
         self._rejects = 0
@@ -159,7 +175,7 @@ class VisionEstimator:
     # -------------------------------------------------------------- inputs
     def command_sent(self, t_s: float, duty: np.ndarray) -> None:
         """Record a duty sent at ``t_s``; it acts from ``t_s + command_delay_s``."""
-        self._inputs.append((t_s + self.config.command_delay_s, np.asarray(duty, float).copy()))
+        self._inputs.append((t_s + self.config.command_delay_s, (float(duty[0]), float(duty[1]))))
         anchor_t = self._anchor[0] if self._anchor else t_s
         # keep what is needed to replay from the anchor (and a margin for late frames)
         while len(self._inputs) > 2 and self._inputs[1][0] <= anchor_t - 1.0:
@@ -205,7 +221,7 @@ class VisionEstimator:
         i = max(0, _last_index_at_or_before(inputs, t0))
         f = self._f
         while t < t1 - 1e-12:
-            b_input = self.model.b_vector(inputs[i][1]).tolist()
+            b_input = self.model.b_floats(*inputs[i][1])
             seg_end = inputs[i + 1][0] if i + 1 < len(inputs) else math.inf
             t_stop = min(t1, seg_end)
             while t < t_stop - 1e-12:

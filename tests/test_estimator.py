@@ -134,3 +134,19 @@ def test_scalar_prediction_equals_the_numpy_one():
     assert a.shape == b.shape == (300, 12) and np.isfinite(a[50:]).all()
     assert a[:, 11].min() == 0 and a[:, 11].max() == 1  # the blackout invalidated, then it came back
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_input_term_on_floats_equals_the_numpy_one():
+    """b(duty) on plain floats against the matrix form, both drives, duties past the limits and
+    inside the DC motor's dead band."""
+    import random
+
+    rng = random.Random(2)
+    for name in ("paper", "bench"):
+        prof, gains = load_profile(name), load_gains(name)
+        g, mb = prof.geometry, gains.tde.nominal_inertia
+        model = LinearInputModel(prof.actuator, g, np.diag([mb[0], mb[2] + mb[0] * g.com_offset_m**2]))
+        model.supply_v = 7.1  # as telemetry sets it
+        for _ in range(500):
+            d = (rng.uniform(-1.4, 1.4), rng.choice([0.0, rng.uniform(-0.2, 0.2), rng.uniform(-1.4, 1.4)]))
+            np.testing.assert_allclose(model.b_floats(*d), model.b_vector(np.array(d)), rtol=0, atol=1e-12)
