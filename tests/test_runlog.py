@@ -1,0 +1,81 @@
+"""The run log: every row written, in order, as ``%.9g`` text; handed to the writer thread as the
+run goes (nothing older than the flush interval is left in memory), whatever the batch sizes."""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+
+import numpy as np
+import pytest
+
+from host import runlog
+from host.runlog import STEP_COLUMNS, RunLog, read_steps
+
+
+class FakeMonotonic:
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_every_row_reaches_the_file_in_order(tmp_path, monkeypatch, compiled):
+    if not compiled:
+        monkeypatch.setenv("HOST_NATIVE", "0")
+    clock = FakeMonotonic()
+    monkeypatch.setattr(runlog.time, "monotonic", clock)
+    monkeypatch.setattr(RunLog, "MAX_BATCH_ROWS", 97)  # batches cut by size and by time, both
+    log = RunLog(tmp_path / "run", {"a": 1})
+    assert (log._writer._mod is not None) is compiled
+    rng = random.Random(1)
+    rows = []
+    for k in range(5000):
+        row = [float(k)] + [rng.choice([math.nan, rng.uniform(-5, 5), 0.0, 1.0]) for _ in STEP_COLUMNS[1:]]
+        rows.append(row)
+        log.step(row)
+        clock.t += rng.choice([0.0, 0.0, 0.001, 0.3])
+    log.close({"steps": len(rows)})
+    steps = read_steps(tmp_path / "run")
+    table = np.array(rows)
+    assert len(steps["t_s"]) == len(rows)
+    for i, name in enumerate(STEP_COLUMNS):  # %.9g: 9 significant digits
+        np.testing.assert_allclose(steps[name], table[:, i], rtol=1e-8, atol=0, equal_nan=True, err_msg=name)
+
+
+def test_rows_are_written_after_the_flush_interval_without_a_flush(tmp_path, monkeypatch):
+    """Nothing older than 0.25 s stays in memory: a step after the interval hands the batch over
+    and the writer writes and flushes it (waited for here, never called)."""
+    clock = FakeMonotonic()
+    monkeypatch.setattr(runlog.time, "monotonic", clock)
+    log = RunLog(tmp_path / "run", {})
+    path = tmp_path / "run" / "steps.csv"
+    header = path.read_text()
+    assert header.strip() == ",".join(STEP_COLUMNS)  # the header is on disk at once
+    for k in range(10):
+        log.step([float(k)] * len(STEP_COLUMNS))
+    assert path.read_text() == header  # within the interval: buffered
+    clock.t += RunLog.FLUSH_S + 0.01
+    log.step([10.0] * len(STEP_COLUMNS))
+    for _ in range(200):  # the writer thread: give it up to 2 s
+        if path.read_text().count("\n") == 12:
+            break
+        time.sleep(0.01)
+    assert path.read_text().count("\n") == 12  # header + 11 rows, flushed by the writer
+    log.close({})
+
+
+def test_a_write_error_is_reported_not_lost(tmp_path, monkeypatch):
+    log = RunLog(tmp_path / "run", {})
+
+    def broken(data):  # noqa: ANN001
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(log._writer._fh, "write", broken)
+    log.step([1.0] * len(STEP_COLUMNS))
+    with pytest.raises(OSError, match="No space left"):
+        log.flush()
+    log._fh.close()
