@@ -14,7 +14,7 @@ class DirectDrive:
     """Implements :class:`host.interfaces.Link`; also the motor output the plant reads."""
 
     def __init__(self) -> None:
-        self._duty = WheelDuty.zero()
+        self._duty = (0.0, 0.0)  # (right, left), clamped: what the plant reads every step
         self._armed = False
         self._seq = 0
 
@@ -28,11 +28,13 @@ class DirectDrive:
     def send_duty(self, duty: WheelDuty) -> int:
         self._seq += 1
         if self._armed:
-            self._duty = WheelDuty(max(-1.0, min(1.0, duty.right)), max(-1.0, min(1.0, duty.left)))
+            r, left = duty.right, duty.left
+            self._duty = (1.0 if r > 1.0 else (-1.0 if r < -1.0 else r),
+                          1.0 if left > 1.0 else (-1.0 if left < -1.0 else left))
         return self._seq
 
     def stop(self) -> None:
-        self._duty = WheelDuty.zero()
+        self._duty = (0.0, 0.0)
         self._armed = False
 
     def latest_telemetry(self) -> Telemetry | None:
@@ -42,7 +44,7 @@ class DirectDrive:
         self.stop()
 
     def motor_duty(self) -> tuple[float, float]:
-        return (self._duty.right, self._duty.left)
+        return self._duty
 
     @property
     def state(self) -> FirmwareState:
