@@ -16,7 +16,6 @@ rules (docs/bench.md):
 
 from __future__ import annotations
 
-import array
 import logging
 import math
 import time
@@ -30,10 +29,10 @@ from host.control.base import ControlInput, Controller
 from host.estimator import StateEstimate
 from host.interfaces import Clock, FirmwareState, Link, Pose2D, WheelDuty
 from host.loopstats import TimingStats
-from host.metrics import summarise
+from host.metrics import RunMetrics
 from host.observers import notify
 from host.model import RobotGeometry
-from host.runlog import STEP_COLUMNS, RunLog
+from host.runlog import RunLog
 from host.scenario import Arena
 from host.trajectory import Trajectory
 
@@ -94,6 +93,7 @@ class LoopConfig:
     resume_after_frames: int = 5  # good measurements in a row before moving again
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     telemetry_timeout_s: float = 0.2  # no telemetry this long → the link is lost (hold, report)
+    settling_band_m: float = 0.02  # host.metrics: settling time and the transient/steady split
 
 
 class ControlLoop:
@@ -127,9 +127,10 @@ class ControlLoop:
         self._rearmed_at = -math.inf
         self._ref_t = 0.0  # reference time: advances only while the robot is driven
         self._last_t: float | None = None
-        # every step's row, flat: an array of doubles is invisible to the garbage collector,
-        # where a list of lists would make each collection walk the whole run
-        self._rows = array.array("d")
+        # no per-step history: the summary's metrics stream (fixed memory, host.metrics), so do
+        # the timing statistics; the run log writes the rows as it goes
+        self.metrics = RunMetrics(config.settle_s, config.settling_band_m, ground_truth=truth_fn is not None)
+        self._last_row_t: float | None = None
         # host_ms (wall time from the tick or frame to the command written), latency, period: fixed memory
         self.timing = TimingStats(config.period_s)
         self._wheel = (geometry.half_track_m, geometry.wheel_radius_m)
@@ -172,11 +173,9 @@ class ControlLoop:
             self.link.stop()
             self.run_log.flush()
         wall = time.perf_counter() - wall0
-        table = np.frombuffer(self._rows, dtype=float).reshape(-1, len(STEP_COLUMNS))
-        cols = {name: table[:, i] for i, name in enumerate(STEP_COLUMNS)}
-        summary = summarise(cols, cfg.settle_s)
+        summary = self.metrics.summary()
         summary.update(self.timing.summary())
-        summary["duration_s"] = float(cols["t_s"][-1] + cfg.period_s) if len(table) else 0.0
+        summary["duration_s"] = self._last_row_t + cfg.period_s if self._last_row_t is not None else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")
         summary["stop_reason"] = self.stop_reason
         summary["safety_events"] = dict(self.events)
@@ -292,7 +291,15 @@ class ControlLoop:
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
                telemetry.battery_v if telemetry is not None else math.nan, host_ms,
                (self.clock.now_s() - telemetry.receive_time_s) * 1e3 if telemetry is not None else math.nan]
-        self._rows.extend(row)
+        if truth is not None:
+            self.metrics.add(t, x_ref, y_ref, ref.heading_rad, truth.x_m, truth.y_m, truth.theta_rad,
+                             tau_r, tau_l, duty.right, duty.left, k_hat, saturated)
+            if est.valid:
+                self.metrics.add_estimate(q[0], q[1], q[2], truth.x_m, truth.y_m, truth.theta_rad)
+        else:
+            self.metrics.add(t, x_ref, y_ref, ref.heading_rad, q[0], q[1], q[2], tau_r, tau_l,
+                             duty.right, duty.left, k_hat, saturated)
+        self._last_row_t = t
         self.run_log.step(row)
         if self.step_observers:
             notify(self.step_observers, row)

@@ -219,3 +219,20 @@ def test_compiled_run_equals_the_pure_python_run(tmp_path, monkeypatch, argv):
     for key in csv_fast:
         if key != "host_ms":
             np.testing.assert_array_equal(csv_fast[key], csv_ref[key], err_msg=key)
+
+
+def test_the_streamed_summary_equals_the_summary_of_the_logged_rows(tmp_path, monkeypatch):
+    """The loop keeps no rows: its summary (metrics fed step by step) equals host.metrics.summarise
+    of every row it logged (full doubles), so nothing was lost by not keeping them."""
+    from host.metrics import summarise
+    from host.runlog import STEP_COLUMNS
+
+    for argv in (["--scenario", "paper", "--duration", "6"], ["--scenario", "bench", "--duration", "12"]):
+        rows, summary = _loop_rows(tmp_path / argv[1], argv, True, monkeypatch)
+        cols = {name: rows[:, i] for i, name in enumerate(STEP_COLUMNS)}
+        offline = summarise(cols, summary["settle_s"], summary["settling_band_m"])
+        assert summary["steps"] == len(rows) > 300
+        for key, value in offline.items():
+            assert summary[key] == (pytest.approx(value, rel=1e-12, abs=1e-15, nan_ok=True)
+                                    if isinstance(value, float) else value), key
+        assert "estimator_rms_m" in summary or argv[1] == "paper"

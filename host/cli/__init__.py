@@ -34,6 +34,8 @@ SUBCOMMANDS: dict[str, str] = {
     "replay": "replay",
     "ports": "ports",
     "doctor": "doctor",
+    "export": "export",
+    "init-bench": "init_bench",
 }
 
 
