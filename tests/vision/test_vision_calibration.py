@@ -21,13 +21,8 @@ from vision_helpers import OPENCV_CALIBRATION, assert_one_line_error, render_flo
 EXPECTED_RMS = 0.196334638034
 EXPECTED_K = np.array([[532.80992189, 0, 342.4952186], [0, 532.93346422, 233.8879292], [0, 0, 1]])
 
-needs_opencv_images = pytest.mark.skipif(
-    not OPENCV_CALIBRATION.is_dir() or not list(OPENCV_CALIBRATION.glob("left*.jpg")),
-    reason=f"OpenCV sample images not found at {OPENCV_CALIBRATION} (shared/ must sit beside the repository)",
-)
 
 
-@needs_opencv_images
 def test_opencv_sample_images_reproduce_opencv_results(tmp_path):
     images = sorted(OPENCV_CALIBRATION.glob("left*.jpg"))
     out = tmp_path / "camera.yaml"
@@ -44,7 +39,6 @@ def test_opencv_sample_images_reproduce_opencv_results(tmp_path):
     assert (intr.width_px, intr.height_px) == (640, 480)
 
 
-@needs_opencv_images
 def test_too_few_views_warns(tmp_path):
     images = sorted(OPENCV_CALIBRATION.glob("left*.jpg"))[:4]
     res = calibrate_files(images, BoardSpec(9, 6, 0.025))
@@ -164,7 +158,6 @@ def test_colour_cli_from_regions(renderer, sw_config, tmp_path):
     assert MarkerSet.load(out).robots[0].front.hsv.low[0] < 70
 
 
-@needs_opencv_images
 def test_collecting_views_from_a_camera_source(tmp_path):
     """The live path: views are collected from a Camera (here the sample images as a sequence)."""
     r = run_host("calibrate", "intrinsics", "--camera", str(OPENCV_CALIBRATION / "left*.jpg"), "--views", "20",

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
-# the shared data folder sits beside the repository clone: X/repo and X/shared
-OPENCV_CALIBRATION = REPO / ".." / "shared" / "data" / "opencv-calibration"
+# OpenCV's own sample views (Apache-2.0, copied with its licence note: tests/data/opencv-calibration/README.md)
+OPENCV_CALIBRATION = REPO / "tests" / "data" / "opencv-calibration"
 
 # The dispatcher imports every subcommand module; on a branch where some are not written
 # yet, keep only those that exist (the real dispatcher and its error handling still run).
