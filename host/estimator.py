@@ -220,6 +220,11 @@ class VisionEstimator:
             return
         z = np.array([m.pose.x_m, m.pose.y_m, m.pose.theta_rad])
         t_m = m.capture_time_s
+        # a position-only measurement (one-disc fallback: theta NaN) updates x, y with its own σ
+        rows = 3 if math.isfinite(m.pose.theta_rad) else 2
+        if rows == 2 and (self._anchor is None or self._rejects >= c.reacquire_after_rejects):
+            self.stats["ignored"] += 1  # cannot (re)start the heading from a position
+            return
         if self._anchor is None or self._rejects >= c.reacquire_after_rejects:
             if self._anchor is not None:
                 self.stats["reacquired"] += 1
@@ -236,9 +241,14 @@ class VisionEstimator:
             return
         X, P = self._propagate(t_a, X, P, t_m)
         assert P is not None
-        innovation = z - X[:3]
-        innovation[2] = math.remainder(innovation[2], 2 * math.pi)
-        S = P[:3, :3] + self._r
+        innovation = z[:rows] - X[:rows]
+        r = self._r
+        if rows == 3:
+            innovation[2] = math.remainder(innovation[2], 2 * math.pi)
+        else:
+            sigma = m.position_noise_m if m.position_noise_m is not None else c.position_noise_m
+            r = np.diag([sigma**2, sigma**2])
+        S = P[:rows, :rows] + r
         d2 = float(innovation @ np.linalg.solve(S, innovation))
         if d2 > c.gate_sigma**2:
             self._rejects += 1
@@ -246,9 +256,9 @@ class VisionEstimator:
             self.accepted_in_a_row = 0
             self._anchor = (t_m, X, P)  # keep predicting, unfused
             return
-        K = P[:, :3] @ np.linalg.inv(S)
+        K = P[:, :rows] @ np.linalg.inv(S)
         X = X + K @ innovation
-        P = (_EYE7 - K @ _H) @ P
+        P = (_EYE7 - K @ _H[:rows]) @ P
         self._anchor = (t_m, X, P)
         self._rejects = 0
         self._last_accept_s = t_m

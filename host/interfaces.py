@@ -84,6 +84,9 @@ class PoseMeasurement:
     confidence: float  # 0 (lost / unsure) .. 1; the loop treats low confidence as lost
     robot: str = "robot"
     pixel_uv: tuple[float, float] | None = None  # marker centre in the image, for logs
+    # σ of x, y when it is not the estimator's default: a one-disc measurement (theta NaN,
+    # position from the visible disc and a predicted heading) is less certain
+    position_noise_m: float | None = None
 
 
 # ---------------------------------------------------------------------------- link

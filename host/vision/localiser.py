@@ -5,6 +5,13 @@ onto the plane at the marker's height (not the floor: a marker 9 cm up seen from
 would otherwise be placed up to ~6 cm too far out near the image edges). The pose is the
 reference point C = patch midpoint + ``reference_offset_m`` along the heading, the heading
 the rear → front vector. A single-colour target gives a position with ``theta_rad = nan``.
+
+One-disc fallback: when one disc of a two-disc marker is hidden (a hand, a cable, the
+image border), the position comes from the visible disc and its known offset along a
+predicted heading (``heading_fn`` if the caller has an estimator, else the last measured
+heading extrapolated at the last turn rate), ``theta_rad`` is NaN (heading not measured:
+the estimator keeps its own) and ``position_noise_m`` is raised by the lever arm times
+the heading's uncertainty. With no recent heading there is no pose.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -34,18 +42,56 @@ class Localisation:
     rear_m: tuple[float, float] | None = None
 
 
+HeadingFn = Callable[[str, float], float | None]  # (robot, capture time) -> heading (rad) or None
+
+
+@dataclass(frozen=True)
+class OneDiscConfig:
+    base_noise_m: float = 0.003  # σ of a one-disc position before the heading's share
+    heading_sigma_rad: float = 0.03  # σ of the predicted heading right after a two-disc frame
+    heading_growth_rad_s: float = 0.5  # … growing with the time since (turn rate uncertainty)
+    max_age_s: float = 1.0  # no two-disc heading for this long: no one-disc pose
+    confidence: float = 0.75  # cap: usable, but below a two-disc measurement
+
+
 class Localiser:
     """Tracks every configured robot and converts the result to floor coordinates."""
 
-    def __init__(self, model: CameraModel | None, markers: MarkerSet, config: TrackerConfig | None = None) -> None:
+    def __init__(self, model: CameraModel | None, markers: MarkerSet, config: TrackerConfig | None = None,
+                 heading_fn: HeadingFn | None = None, one_disc: OneDiscConfig | None = None) -> None:
         self.model = model
         self.markers = markers
         self.trackers = [MarkerTracker(r, model, config) for r in markers.robots]
+        self.heading_fn = heading_fn
+        self.one_disc = one_disc or OneDiscConfig()
         self._size_checked = False
+        self._headings: dict[str, tuple[float, float, float]] = {}  # robot -> (t_s, theta, omega)
 
     def reset(self) -> None:
         for t in self.trackers:
             t.reset()
+        self._headings.clear()
+
+    def _heading_at(self, robot: str, t_s: float) -> tuple[float, float] | None:
+        """Predicted heading and its σ at ``t_s`` (estimator's if wired, else the last measured)."""
+        cfg = self.one_disc
+        last = self._headings.get(robot)
+        age = t_s - last[0] if last is not None else None
+        if self.heading_fn is not None:
+            th = self.heading_fn(robot, t_s)
+            if th is not None and math.isfinite(th):
+                return th, cfg.heading_sigma_rad
+        if last is None or age is None or not 0.0 <= age <= cfg.max_age_s:
+            return None
+        return last[1] + last[2] * age, cfg.heading_sigma_rad + cfg.heading_growth_rad_s * age
+
+    def _remember_heading(self, robot: str, t_s: float, theta: float) -> None:
+        last = self._headings.get(robot)
+        omega = 0.0
+        if last is not None and 0.0 < t_s - last[0] <= 0.2:
+            omega = math.remainder(theta - last[1], 2 * math.pi) / (t_s - last[0])
+            omega = 0.5 * omega + 0.5 * last[2]
+        self._headings[robot] = (t_s, theta, omega)
 
     def measure(self, frame: Frame) -> list[PoseMeasurement]:
         """One measurement per robot (marker-file order); pose None / low confidence when unsure."""
@@ -65,6 +111,8 @@ class Localiser:
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, None))
         if self.model is None:  # pixels only (host track without a calibration)
             return Localisation(res, PoseMeasurement(t_s, None, res.confidence, robot.name, res.centre_px))
+        if res.one_disc is not None and robot.rear is not None:
+            return self._one_disc(robot, res, t_s)
         if res.rear is None:
             (x, y), = self.model.pixel_to_floor(np.array([res.front.uv_px]), robot.height_m)
             if not (math.isfinite(x) and math.isfinite(y)):
@@ -85,7 +133,32 @@ class Localiser:
         cx, cy = mx + robot.reference_offset_m * c, my + robot.reference_offset_m * s
         pose = Pose2D(float(cx), float(cy), float(theta))
         meas = PoseMeasurement(t_s, pose, res.confidence, robot.name, res.centre_px)
+        if res.confidence >= 0.5:
+            self._remember_heading(robot.name, t_s, theta)
         return Localisation(res, meas, (float(fx), float(fy)), (float(rx), float(ry)))
+
+    def _one_disc(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
+        """Position from the one visible disc, its offset and a predicted heading (theta NaN)."""
+        front = res.one_disc == "front"
+        obs, patch = (res.front, robot.front) if front else (res.rear, robot.rear)
+        heading = self._heading_at(robot.name, t_s)
+        (dx, dy), = self.model.pixel_to_floor(np.array([obs.uv_px]), robot.height_m)
+        if heading is None or not (math.isfinite(dx) and math.isfinite(dy)):
+            return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
+        theta, sigma_th = heading
+        c, s = math.cos(theta), math.sin(theta)
+        f_off, r_off = robot.front.offset_m, robot.rear.offset_m
+        w = -r_off / (f_off - r_off) if f_off != r_off else 0.5
+        mid_off = r_off + w * (f_off - r_off)  # marker centre's offset along the heading
+        lever = mid_off - patch.offset_m + robot.reference_offset_m  # disc → C along the heading
+        cx, cy = dx + lever * c, dy + lever * s
+        cfg = self.one_disc
+        sigma = math.hypot(cfg.base_noise_m, abs(lever) * sigma_th)
+        pose = Pose2D(float(cx), float(cy), float("nan"))
+        conf = min(res.confidence, cfg.confidence)
+        meas = PoseMeasurement(t_s, pose, conf, robot.name, res.centre_px, position_noise_m=sigma)
+        disc = (float(dx), float(dy))
+        return Localisation(res, meas, disc if front else None, None if front else disc)
 
 
 def load_localiser(

@@ -55,6 +55,17 @@ class TrackerConfig:
     max_jump_px: float = 60.0  # a window search result this far from the prediction is suspect
     velocity_smoothing: float = 0.6  # weight of the newest velocity sample
     acquire_candidates: int = 4  # coarse candidates measured at full resolution when acquiring
+    # -- what was learned of the target (kept while tracking; a candidate must match it) --
+    learned_area_limits: tuple[float, float] = (0.55, 1.8)  # area / learned area
+    learned_chroma_limit: float = 0.07  # max |b,g,r share - learned share| (white balance drifts slowly)
+    learned_brightness_limits: tuple[float, float] = (0.55, 1.8)  # mean brightness / learned
+    learned_spacing_limit: float = 0.3  # |spacing / learned - 1| (marker without geometry)
+    learn_rate: float = 0.15  # EMA weight of a new measurement in the learned model
+    colour_refresh_frames: int = 4  # re-measure patch/background colours this often while tracking
+    reacquire_distance_px: float = 400.0  # re-acquisition prefers the last position on this scale
+    seed_px: tuple[float, float] | None = None  # first lock only on a target within seed_radius_px
+    seed_radius_px: float = 25.0
+    roi_px: tuple[int, int, int, int] | None = None  # x, y, w, h: search only inside
 
 
 class TrackStatus(enum.Enum):
@@ -69,6 +80,7 @@ class PatchObservation:
     area_px: float  # sum of patch-colour weights (≈ area in pixels)
     expected_area_px: float | None
     shape_quality: float = 1.0  # 1 for a round, disc-filled blob; lower for strips and fragments
+    bgr: tuple[float, float, float] | None = None  # mean colour of the blob, when it was measured
 
 
 @dataclass(slots=True)
@@ -83,6 +95,29 @@ class TrackResult:
     front: PatchObservation | None = None
     rear: PatchObservation | None = None
     acquired: bool = False  # this frame used the full-frame acquisition
+    one_disc: str | None = None  # two-patch marker seen by one disc only: "front" or "rear"
+
+    @property
+    def state(self) -> str:
+        """``tracking``, ``reacquired`` (found by a whole-frame search) or ``lost``, for logs."""
+        if not self.found:
+            return "lost"
+        return "reacquired" if self.acquired else "tracking"
+
+    @property
+    def area_px(self) -> float | None:
+        obs = [o.area_px for o in (self.front, self.rear) if o is not None]
+        return sum(obs) / len(obs) if obs else None
+
+
+@dataclass(slots=True)
+class _PatchModel:
+    """What was learned of one patch: its size, colour and the colours around it."""
+
+    area_ratio: float  # area / expected area (geometry known) or area in px
+    bgr: tuple[float, float, float]  # mean blob colour
+    k: np.ndarray | None = None  # the soft-centroid colour projection (1x4 float32)
+    age: int = 0  # frames since the colours were measured
 
 
 @dataclass
@@ -93,6 +128,9 @@ class _Track:
     t_s: float | None = None
     missed: int = 0
     confirmed: int = 0
+    models: list[_PatchModel | None] | None = None  # learned per patch (kept when LOST)
+    spacing_px: float | None = None  # learned disc spacing (two-patch, no geometry)
+    last_uv: tuple[float, float] | None = None  # where it was last seen (kept when LOST)
 
 
 def colour_mask(hsv: np.ndarray, bounds: HsvBounds) -> np.ndarray:
@@ -259,7 +297,7 @@ def _shape_quality(w_px: int, h_px: int, count_px: int | None) -> float:
         return 0.0
     q = _ramp_confidence(min(w_px, h_px) / max(w_px, h_px), (0.6, 1.0), (0.3, 1.0))
     if count_px is not None and w_px * h_px >= 16:  # fill is meaningless for tiny blobs
-        q = min(q, _ramp_confidence(count_px / (w_px * h_px), (0.6, 1.0), (0.4, 1.0)))
+        q = min(q, _ramp_confidence(min(1.0, count_px / (w_px * h_px)), (0.6, 1.0), (0.4, 1.0)))
     return q
 
 
@@ -269,11 +307,40 @@ def _predict(uv: list[Point], vel: list[Point] | None, dt_s: float) -> list[Poin
     return [(u + vu * dt_s, v + vv * dt_s) for (u, v), (vu, vv) in zip(uv, vel)]
 
 
+def _colour_match(bgr: tuple[float, float, float], learned: tuple[float, float, float], cfg: TrackerConfig) -> float:
+    """1 when a blob's mean colour matches the learned one (chroma and brightness), 0 when not.
+
+    Chroma (each channel's share of the sum) moves little under a gain change and slowly
+    under white-balance drift; brightness may follow auto-exposure within the limits.
+    """
+    s, sl = bgr[0] + bgr[1] + bgr[2], learned[0] + learned[1] + learned[2]
+    if s <= 1.0 or sl <= 1.0:
+        return 0.0
+    chroma = max(abs(bgr[0] / s - learned[0] / sl), abs(bgr[1] / s - learned[1] / sl), abs(bgr[2] / s - learned[2] / sl))
+    lim = cfg.learned_chroma_limit
+    q = 1.0 if chroma <= 0.5 * lim else max(0.0, 1.0 - (chroma - 0.5 * lim) / (0.5 * lim))
+    lo, hi = cfg.learned_brightness_limits
+    b = s / sl
+    if not lo <= b <= hi:
+        return 0.0
+    return q
+
+
 class MarkerTracker:
     """Tracks one robot's marker (two patches, or one for a position-only target).
 
-    The per-frame path works on Python floats and tiny OpenCV calls: numpy's per-call
-    overhead on 2-element arrays (~5 µs) would dominate the ~0.1 ms budget.
+    Once the target has been found, what it looks like is learned (per patch: area, mean
+    colour; for the marker the disc spacing) and every later candidate must match it: the
+    window around the prediction accepts only a consistent blob, a track that finds none
+    coasts and then is LOST — it never moves onto another object. A LOST track searches
+    the whole frame (or ``roi_px``) again, for a blob consistent with what was learned,
+    preferring the last position.
+
+    The per-frame path works on Python floats and a handful of tiny OpenCV calls: each
+    costs 2-20 µs when the code is cold (between frames the rest of the loop runs), which
+    is what bounds the loop's vision time, so the common case is one HSV conversion per
+    window and per patch inRange, boundingRect, transform, and, moments (the patch and
+    background colours behind the soft centroid are re-measured every few frames only).
     """
 
     def __init__(self, marker: RobotMarker, model: CameraModel | None, config: TrackerConfig | None = None) -> None:
@@ -283,12 +350,20 @@ class MarkerTracker:
         self.track = _Track()
         self.bounds = [p.hsv for p in marker.patches]
         self._needs_hsv = any(b.space == "hsv" for b in self.bounds)
-        # per patch: (bounds, simple box?) so the hot path calls inRange directly
-        self._simple = [not b.wraps for b in self.bounds]
+        # per patch: (low, high, simple box?, bgr space?) so the hot path calls inRange directly
+        self._lohi = [(b.low, b.high, not b.wraps, b.space == "bgr") for b in self.bounds]
         self._support_cache: SupportCache = {}
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
+        # colour projection of the soft centroid per patch: (k, frames since measured)
+        self._kcache: list[tuple[np.ndarray, int] | None] = [None] * len(self.bounds)
+        roi = self.config.roi_px
+        if roi is not None:
+            x, y, w, h = (int(v) for v in roi)
+            if w < 8 or h < 8 or x < 0 or y < 0:
+                raise ValueError(f"search region {roi} must be at least 8x8 pixels, inside the image")
+        self._ox, self._oy = (int(roi[0]), int(roi[1])) if roi is not None else (0, 0)
         coarse = self.scale.coarsest_m_per_px
         r_px = marker.front.radius_m / coarse if coarse and marker.front.radius_m > 0 else None
         if self.config.subsample is not None:
@@ -299,31 +374,58 @@ class MarkerTracker:
             # Keep the smallest patch >= ~1.2 px in radius after subsampling so it still shows.
             self.subsample = int(min(max(math.floor(r_px / 1.2), 1), 4))
 
-    # -- expected sizes ----------------------------------------------------------------
+    # -- expected sizes (positions in search-region pixels) ---------------------------
+    def _mpp(self, u: float, v: float) -> float | None:
+        return self.scale.m_per_px(u + self._ox, v + self._oy)
+
     def _expected_area(self, u: float, v: float, which: int) -> float | None:
-        mpp = self.scale.m_per_px(u, v)
+        mpp = self._mpp(u, v)
         r = self._radii_m[which]
         if mpp is None or r <= 0:
             return None
         return math.pi * (r / mpp) ** 2
 
     def _expected_spacing(self, u: float, v: float) -> float | None:
-        mpp = self.scale.m_per_px(u, v)
+        mpp = self._mpp(u, v)
         if mpp is None or not self._two:
             return None
         return self._spacing_m / mpp
 
     # -- public ------------------------------------------------------------------------
     def reset(self) -> None:
+        """Forget the track and what was learned of the target."""
         self.track = _Track()
+        self._kcache = [None] * len(self.bounds)
+
+    def _view(self, image: np.ndarray) -> np.ndarray:
+        roi = self.config.roi_px
+        if roi is None:
+            return image
+        x, y, w, h = (int(v) for v in roi)
+        if x + w > image.shape[1] or y + h > image.shape[0]:
+            raise ValueError(f"search region {x},{y},{w},{h} does not fit in the {image.shape[1]}x{image.shape[0]} image")
+        return image[y : y + h, x : x + w]
+
+    def _to_frame(self, res: TrackResult | None) -> TrackResult | None:
+        """Search-region pixels → frame pixels (in place)."""
+        if res is None or (self._ox == 0 and self._oy == 0):
+            return res
+        ox, oy = self._ox, self._oy
+        if res.centre_px is not None:
+            res.centre_px = (res.centre_px[0] + ox, res.centre_px[1] + oy)
+        for o in (res.front, res.rear):
+            if o is not None:
+                o.uv_px = (o.uv_px[0] + ox, o.uv_px[1] + oy)
+        return res
 
     def acquire(self, image: np.ndarray) -> TrackResult | None:
-        """Full-frame search without touching the track state (what a lost frame costs)."""
-        return self._acquire(image)
+        """Whole-frame search without touching the track state (what a lost frame costs)."""
+        return self._to_frame(self._acquire(self._view(image)))
 
     def update(self, image: np.ndarray, t_s: float) -> TrackResult:
         tr = self.track
         cfg = self.config
+        img = self._view(image)
         result: TrackResult | None = None
         if tr.status is not TrackStatus.LOST and tr.uv is not None:
             dt = t_s - tr.t_s if tr.t_s is not None else 0.0
@@ -332,25 +434,27 @@ class MarkerTracker:
             if tr.vel is not None and dt > 0:
                 speed_px = max(max(abs(a), abs(b)) for a, b in tr.vel) * dt
             margin = cfg.window_margin_px + 0.5 * speed_px + tr.missed * cfg.coast_growth_px
-            result = self._measure_window(image, pred, margin)
+            result = self._measure_window(img, pred, margin, tr.status is TrackStatus.TRACKING and tr.missed == 0)
+            if result is not None and result.one_disc is not None and tr.status is not TrackStatus.TRACKING:
+                result = None  # one disc is not enough to confirm a new track
         acquired = False
-        if result is None or not result.found or result.confidence < cfg.accept_confidence:
-            result_acq = self._acquire(image)
-            if result_acq is not None and result_acq.found and (
-                result is None or not result.found or result_acq.confidence > result.confidence
-            ):
-                result, acquired = result_acq, True
+        if tr.status is TrackStatus.LOST:
+            # Only a lost track searches the whole frame: a coasting one keeps to its
+            # (growing) window, so a look-alike elsewhere can never take over the track.
+            result = self._acquire(img)
+            acquired = result is not None
         if result is None:
             result = TrackResult(self.marker.name, False, 0.0, tr.status)
-        result.acquired = acquired
+        result.acquired = acquired and result.found
         self._update_state(result, t_s, acquired)
         result.status = self.track.status
-        return result
+        return self._to_frame(result)
 
     # -- state -------------------------------------------------------------------------
     def _update_state(self, res: TrackResult, t_s: float, acquired: bool) -> None:
         tr, cfg = self.track, self.config
         if not res.found or res.confidence < cfg.accept_confidence:
+            res.found = res.found and res.confidence >= cfg.accept_confidence
             tr.missed += 1
             if tr.status is not TrackStatus.LOST and tr.missed > cfg.coast_frames:
                 tr.status, tr.vel, tr.confirmed = TrackStatus.LOST, None, 0
@@ -358,13 +462,14 @@ class MarkerTracker:
                 tr.status, tr.confirmed = TrackStatus.LOST, 0
             return
         uv = [o.uv_px for o in (res.front, res.rear) if o is not None]
+        if res.one_disc is not None and tr.uv is not None and len(tr.uv) == 2:
+            # the hidden disc moves with the visible one (rigid plate; rotation is small per frame)
+            seen, hidden = (0, 1) if res.one_disc == "front" else (1, 0)
+            d = (tr.uv[hidden][0] - tr.uv[seen][0], tr.uv[hidden][1] - tr.uv[seen][1])
+            fill = (uv[0][0] + d[0], uv[0][1] + d[1])
+            uv = [uv[0], fill] if seen == 0 else [fill, uv[0]]
         dt = t_s - tr.t_s if tr.t_s is not None else 0.0
         consistent = tr.uv is not None and tr.status is not TrackStatus.LOST and not acquired
-        if acquired and tr.uv is not None and tr.status is not TrackStatus.LOST:
-            # Acquisition re-found the marker: is it where the track predicted?
-            pred = _predict(tr.uv, tr.vel, dt)
-            err = max(max(abs(a[0] - b[0]), abs(a[1] - b[1])) for a, b in zip(uv, pred))
-            consistent = err < cfg.window_margin_px + tr.missed * cfg.coast_growth_px
         if consistent and dt > 0 and len(tr.uv) == len(uv):
             v_new = [((a[0] - b[0]) / dt, (a[1] - b[1]) / dt) for a, b in zip(uv, tr.uv)]
             k = cfg.velocity_smoothing if tr.missed == 0 else 0.3
@@ -376,6 +481,7 @@ class MarkerTracker:
         elif not consistent:
             tr.vel = None
         tr.uv, tr.t_s, tr.missed = uv, t_s, 0
+        tr.last_uv = res.centre_px
         if consistent:
             tr.confirmed += 1
             if tr.status is TrackStatus.TENTATIVE and tr.confirmed >= cfg.confirm_frames:
@@ -386,27 +492,76 @@ class MarkerTracker:
                 tr.status = TrackStatus.TRACKING
         if tr.status is TrackStatus.TENTATIVE:
             res.confidence = min(res.confidence, cfg.tentative_confidence)
+        self._learn(res)
+
+    def _learn(self, res: TrackResult) -> None:
+        """Fold a good measurement into what is known of the target (first one: take it)."""
+        tr, cfg = self.track, self.config
+        if res.confidence < 0.5 and tr.models is not None:
+            return
+        if tr.models is None:
+            tr.models = [None] * len(self.bounds)
+        a = cfg.learn_rate
+        for i, o in enumerate((res.front, res.rear)[: len(self.bounds)]):
+            if o is None:
+                continue
+            ratio = o.area_px / o.expected_area_px if o.expected_area_px else o.area_px
+            m = tr.models[i]
+            if m is None:
+                if o.bgr is not None:
+                    tr.models[i] = _PatchModel(ratio, o.bgr)
+                continue
+            m.area_ratio += a * (ratio - m.area_ratio)
+            if o.bgr is not None:
+                m.bgr = tuple(b + a * (c - b) for b, c in zip(m.bgr, o.bgr))
+        if self._two and res.front is not None and res.rear is not None and self.scale.grid is None:
+            (fu, fv), (ru, rv) = res.front.uv_px, res.rear.uv_px
+            sp = math.hypot(fu - ru, fv - rv)
+            tr.spacing_px = sp if tr.spacing_px is None else tr.spacing_px + a * (sp - tr.spacing_px)
 
     # -- measurement -------------------------------------------------------------------
-    def _measure_window(self, image: np.ndarray, pred: list[Point], margin_px: float) -> TrackResult | None:
+    def _model_match(self, i: int, area_px: float, exp: float | None, bgr: tuple[float, float, float] | None) -> float:
+        """How well a candidate patch matches what was learned of patch ``i`` (1 when nothing is)."""
+        models = self.track.models
+        m = models[i] if models is not None else None
+        if m is None:
+            return 1.0
+        cfg = self.config
+        ratio = (area_px / exp if exp else area_px) / m.area_ratio if m.area_ratio > 0 else 1.0
+        lo, hi = cfg.learned_area_limits
+        q = _ramp_confidence(ratio, (lo + 0.5 * (1 - lo), 1 + 0.5 * (hi - 1)), (lo, hi))
+        if bgr is not None and q > 0.0:
+            q = min(q, _colour_match(bgr, m.bgr, cfg))
+        return q
+
+    def _measure_window(self, image: np.ndarray, pred: list[Point], margin_px: float, fast: bool = False) -> TrackResult | None:
         """Measure the patches in one small window around their predicted positions.
 
-        Every OpenCV call costs a few µs of fixed overhead when the code is cold (between
-        frames the rest of the loop runs), so the common case is kept to a handful of
-        calls: one HSV conversion, and per patch a mask inside its predicted box whose
-        pixel count and bounding box are checked; only when they do not look like one
-        disc (a look-alike in the box, occlusion) are the blobs separated with contours.
+        ``fast``: the track is established, so the soft centroid may reuse the colours
+        measured a few frames ago. A patch that is missing or matches neither the
+        geometry nor what was learned is left out: with one of two patches left the
+        result is a one-disc measurement, with none it is None.
         """
         h, w = image.shape[:2]
         rs = []
         for i, (pu, pv) in enumerate(pred):
-            mpp = self.scale.m_per_px(pu, pv)
+            mpp = self._mpp(pu, pv)
             rs.append(self._radii_m[i] / mpp if mpp and self._radii_m[i] > 0 else 0.0)
-        half = max(rs) + margin_px + 4.0 if max(rs) > 0 else 12.0 + margin_px
-        us = [p[0] for p in pred]
-        vs = [p[1] for p in pred]
-        x0, y0 = max(0, int(min(us) - half)), max(0, int(min(vs) - half))
-        x1, y1 = min(w, int(max(us) + half) + 2), min(h, int(max(vs) + half) + 2)
+        exps = [math.pi * r * r if r > 0 else None for r in rs]
+        models = self.track.models
+        if max(rs) <= 0 and models is not None:
+            # no geometry: the learned area gives the radius (sizes only; nothing is "expected")
+            rs = [math.sqrt(m.area_ratio / math.pi) if m is not None and m.area_ratio > 0 else 0.0 for m in models]
+        rmax = max(rs)
+        half = rmax + margin_px + 4.0 if rmax > 0 else 12.0 + margin_px
+        if len(pred) == 2:
+            (u_a, v_a), (u_b, v_b) = pred
+            x0, y0 = max(0, int(min(u_a, u_b) - half)), max(0, int(min(v_a, v_b) - half))
+            x1, y1 = min(w, int(max(u_a, u_b) + half) + 2), min(h, int(max(v_a, v_b) + half) + 2)
+        else:
+            (u_a, v_a), = pred
+            x0, y0 = max(0, int(u_a - half)), max(0, int(v_a - half))
+            x1, y1 = min(w, int(u_a + half) + 2), min(h, int(v_a + half) + 2)
         if x1 - x0 < 3 or y1 - y0 < 3:
             return None
         if x1 - x0 < _MIN_SIMD_WIDTH_PX and w >= _MIN_SIMD_WIDTH_PX:
@@ -416,76 +571,138 @@ class MarkerTracker:
             x1 = x0 + _MIN_SIMD_WIDTH_PX
         win = image[y0:y1, x0:x1]
         hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
-        obs: list[PatchObservation] = []
+        obs: list[PatchObservation | None] = []
+        confs: list[float] = []
         lo_g, hi_g = self.config.area_tolerance
         for i, (pu, pv) in enumerate(pred):
-            r = rs[i]
-            exp = math.pi * r * r if r > 0 else None
-            hb = (r if r > 0 else 8.0) + margin_px + 4.0
-            # this patch's own box inside the window (keeps look-alikes near the other patch out)
-            bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
-            bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
-            if bx1 - bx0 < 3 or by1 - by0 < 3:
+            o = self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast, lo_g, hi_g)
+            obs.append(o)
+            confs.append(0.0 if o is None else self._patch_confidence(o, i))
+        if len(obs) == 1:
+            if obs[0] is None:
                 return None
-            bounds = self.bounds[i]
-            src = (win if bounds.space == "bgr" else hsv)[by0:by1, bx0:bx1]
-            mask = cv2.inRange(src, bounds.low, bounds.high) if self._simple[i] else colour_mask(src, bounds)
-            ox, oy = x0 + bx0, y0 + by0
-            n = cv2.countNonZero(mask)
-            if n == 0:
-                return None
-            bb = cv2.boundingRect(mask)
-            if exp is not None and lo_g <= n / exp <= hi_g and max(bb[2], bb[3]) <= 2.0 * r + 4.0:
-                # the common case: one disc-sized blob in the box
-                bx, by, bw, bh, area = bb[0], bb[1], bb[2], bb[3], float(n)
-                u, v = ox + bx + (bw - 1) * 0.5, oy + by + (bh - 1) * 0.5
-            else:
-                blobs = self._plausible(_blobs(mask), ox, oy, 1, i)
-                if not blobs:
-                    return None
-                # nearest to the prediction, with a bonus for a plausible size (quality 0..1)
-                rr = r if r > 0 else 8.0
-                bx, by, bw, bh, area, u, v, _q = min(
-                    blobs, key=lambda b: math.hypot(b[5] - pu, b[6] - pv) - rr * (b[7] + _disc_likeness(b))
-                )
-            # sub-pixel centroid in the blob's box + a 4 px ring (clipped to the patch box)
-            mh, mw = mask.shape
-            cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
-            cx0, cx1 = max(0, bx - 4), min(mw, bx + bw + 4)
-            res = soft_centroid(
-                image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1],
-                mask[cy0:cy1, cx0:cx1],
-                ox + cx0,
-                oy + cy0,
-                (bx - cx0, by - cy0, bw, bh),
-                self._support_cache,
-            )
-            if res is not None:
-                u, v, area = res
-            q = _shape_quality(bw, bh, n if bw == bb[2] and bh == bb[3] else None)
-            if ox + bx <= 0 or oy + by <= 0 or ox + bx + bw >= w or oy + by + bh >= h:
-                q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
-            obs.append(PatchObservation((u, v), area, exp, q))
-        return self._result(obs, pred)
+            return self._result([obs[0]], pred, None)
+        good = [c >= self.config.accept_confidence for c in confs]
+        if good[0] and good[1]:
+            return self._result([obs[0], obs[1]], pred, None)
+        if good[0] != good[1]:
+            j = 0 if good[0] else 1
+            return self._result([obs[j]], [pred[j]], ("front", "rear")[j])
+        # neither is good on its own: the pair decides (both present), else nothing
+        if obs[0] is not None and obs[1] is not None:
+            return self._result([obs[0], obs[1]], pred, None)
+        return None
 
-    def _result(self, obs: list[PatchObservation], pred: list[Point] | None) -> TrackResult:
+    def _patch_confidence(self, o: PatchObservation, i: int) -> float:
+        cfg = self.config
+        conf = o.shape_quality
+        if o.expected_area_px:
+            conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, cfg.area_tolerance, cfg.area_limits))
+        return min(conf, self._model_match(i, o.area_px, o.expected_area_px, o.bgr))
+
+    def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g):
+        """One patch in its own box inside the window: blob, soft centroid, observation.
+
+        ``r`` sizes the box (from the geometry, or learned), ``exp`` is the area the
+        geometry expects (None without one).
+        """
+        hb = (r if r > 0 else 8.0) + margin_px + 4.0
+        # this patch's own box inside the window (keeps look-alikes near the other patch out)
+        bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
+        bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
+        if bx1 - bx0 < 3 or by1 - by0 < 3:
+            return None
+        lo, hi, simple, bgr_space = self._lohi[i]
+        src = (win if bgr_space else hsv)[by0:by1, bx0:bx1]
+        mask = cv2.inRange(src, lo, hi) if simple else colour_mask(src, self.bounds[i])
+        bb = cv2.boundingRect(mask)
+        if bb[2] == 0:
+            return None
+        ox, oy = x0 + bx0, y0 + by0
+        bx, by, bw, bh = bb
+        box_area = 0.785 * bw * bh  # a disc fills pi/4 of its box
+        size = math.pi * r * r
+        if r > 0 and lo_g <= box_area / size <= hi_g and max(bw, bh) <= 2.0 * r + 4.0:
+            candidates = None  # the common case: one disc-sized blob in the box
+        else:
+            candidates = self._plausible(_blobs(mask), ox, oy, 1, i)
+            if not candidates:
+                return None
+            rr = r if r > 0 else 8.0
+            # nearest to the prediction, with a bonus for a plausible size (quality 0..1)
+            candidates.sort(key=lambda b: math.hypot(b[5] - pu, b[6] - pv) - rr * (b[7] + _disc_likeness(b)))
+            fast = False
+        tries = candidates[:3] if candidates else [None]
+        for cand in tries:
+            if cand is not None:
+                bx, by, bw, bh = cand[0], cand[1], cand[2], cand[3]
+            o = self._soft_observation(image, mask, ox, oy, bx, by, bw, bh, exp, i, fast)
+            if o is None:
+                continue
+            if cand is None or self._model_match(i, o.area_px, exp, o.bgr) > 0.0:
+                return o
+        return None
+
+    def _soft_observation(self, image, mask, ox, oy, bx, by, bw, bh, exp, i, fast) -> PatchObservation | None:
+        """Sub-pixel centroid in the blob's box + a 4 px ring (clipped to the patch box).
+
+        The weight of a pixel is its fraction of patch colour: its BGR value projected on
+        the line from the background colour (mean over the ring) to the patch colour (mean
+        over the blob). An anti-aliased edge pixel half covered by the patch gets ≈ ½.
+        """
+        mh, mw = mask.shape
+        cy0, cy1 = max(0, by - 4), min(mh, by + bh + 4)
+        cx0, cx1 = max(0, bx - 4), min(mw, bx + bw + 4)
+        crop = image[oy + cy0 : oy + cy1, ox + cx0 : ox + cx1]
+        support, ring = _support_masks(cy1 - cy0, cx1 - cx0, (bx - cx0, by - cy0, bw, bh), self._support_cache)
+        cached = self._kcache[i] if fast else None
+        colour = None
+        if cached is not None and cached[1] < self.config.colour_refresh_frames:
+            k = cached[0]
+            self._kcache[i] = (k, cached[1] + 1)
+        else:
+            # Mean, not median: a few floor pixels in the ring shift every weight by the same
+            # affine amount, which moves the centroid of a symmetric support by almost nothing.
+            bm = cv2.mean(crop, mask=ring)
+            pm = cv2.mean(crop, mask=mask[cy0:cy1, cx0:cx1])
+            d0, d1, d2 = pm[0] - bm[0], pm[1] - bm[1], pm[2] - bm[2]
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            if dd < 100.0 or bm == (0.0, 0.0, 0.0, 0.0):  # < 10 DN apart, or no ring: no usable contrast
+                return None
+            # 255 * (I - background) . d / |d|^2 as one affine transform; the 8-bit output
+            # saturates to 0..255, which is exactly the clip of the fraction to [0, 1].
+            s = 255.0 / dd
+            k = np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
+            self._kcache[i] = (k, 0)
+            colour = (pm[0], pm[1], pm[2])
+        frac = cv2.transform(crop, k)
+        cv2.bitwise_and(frac, support, dst=frac)
+        m = cv2.moments(frac)
+        m00 = m["m00"]
+        if m00 <= 0.0:
+            return None
+        u, v, area = ox + cx0 + m["m10"] / m00, oy + cy0 + m["m01"] / m00, m00 / 255.0
+        q = _shape_quality(bw, bh, area)
+        h, w = image.shape[:2]
+        if ox + bx <= 0 or oy + by <= 0 or ox + bx + bw >= w or oy + by + bh >= h:
+            q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
+        return PatchObservation((u, v), area, exp, q, colour)
+
+    def _result(self, obs: list[PatchObservation], pred: list[Point] | None, one_disc: str | None) -> TrackResult:
         """Confidence from the patch areas, the spacing and the jump from the prediction."""
         cfg = self.config
         conf = 1.0
-        lo_g, hi_g = cfg.area_tolerance
-        lo_l, hi_l = cfg.area_limits
-        for o in obs:
-            conf = min(conf, o.shape_quality)
-            if o.expected_area_px:
-                conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, (lo_g, hi_g), (lo_l, hi_l)))
+        for i, o in enumerate(obs):
+            conf = min(conf, self._patch_confidence(o, i if one_disc is None else ("front", "rear").index(one_disc)))
         if len(obs) == 2:
             (fu, fv), (ru, rv) = obs[0].uv_px, obs[1].uv_px
             centre = (0.5 * (fu + ru), 0.5 * (fv + rv))
-            sp_exp = self._expected_spacing(*centre)
+            sp_exp = self._expected_spacing(*centre) or self.track.spacing_px
             if sp_exp:
                 t = cfg.spacing_tolerance
+                lim = cfg.spacing_limit if self.scale.grid is not None else cfg.learned_spacing_limit
                 ratio = math.hypot(fu - ru, fv - rv) / sp_exp
-                conf = min(conf, _ramp_confidence(ratio, (1 - t, 1 + t), (1 - cfg.spacing_limit, 1 + cfg.spacing_limit)))
+                conf = min(conf, _ramp_confidence(ratio, (1 - t, 1 + t), (1 - lim, 1 + lim)))
         else:
             centre = obs[0].uv_px
         if pred is not None:
@@ -493,9 +710,16 @@ class MarkerTracker:
             pv = sum(p[1] for p in pred) / len(pred)
             if math.hypot(centre[0] - pu, centre[1] - pv) > cfg.max_jump_px:
                 conf = min(conf, cfg.tentative_confidence)
-        return TrackResult(self.marker.name, True, conf, self.track.status, centre, obs[0], obs[1] if len(obs) == 2 else None)
+        if one_disc is None:
+            front, rear = obs[0], (obs[1] if len(obs) == 2 else None)
+        else:
+            front, rear = (obs[0], None) if one_disc == "front" else (None, obs[0])
+        return TrackResult(self.marker.name, True, conf, self.track.status, centre, front, rear, one_disc=one_disc)
 
     def _acquire(self, image: np.ndarray) -> TrackResult | None:
+        """Whole-frame (search-region) search for the target: both discs, consistent with
+        what was learned, nearest the last position (or the seed) among equals."""
+        cfg = self.config
         f = self.subsample
         h, w = image.shape[:2]
         # nearest-neighbour resize: 4x cheaper than a strided numpy copy, no colour mixing
@@ -504,24 +728,50 @@ class MarkerTracker:
         blobs = []
         for i, b in enumerate(self.bounds):
             blobs.append(self._plausible(_blobs(colour_mask(small if b.space == "bgr" else hsv, b)), 0, 0, f, i))
+        tr = self.track
+        seed = None
+        if cfg.seed_px is not None and tr.models is None:
+            seed = (cfg.seed_px[0] - self._ox, cfg.seed_px[1] - self._oy)
+        last = tr.last_uv
         best: TrackResult | None = None
+        best_score = -1e9
         # Coarse positions cannot tell a patch from a look-alike next to it: measure the
-        # few best coarse candidates at full resolution and keep the most confident.
-        for seed in self._choose_coarse(blobs)[: self.config.acquire_candidates]:
-            res = self._measure_window(image, seed, self.config.window_margin_px)
-            if res is not None and res.found and (best is None or res.confidence > best.confidence):
-                best = res
-                if best.confidence >= 1.0:
+        # few best coarse candidates at full resolution and keep the best consistent one.
+        coarse = self._choose_coarse(blobs)
+        if seed is not None:
+            coarse = [c for c in coarse if math.hypot(c[0][0] - seed[0], c[0][1] - seed[1]) <= cfg.seed_radius_px + 2 * f]
+        elif last is not None and len(coarse) > cfg.acquire_candidates:
+            # the learned target was last seen here: look there first
+            coarse.sort(key=lambda c: math.hypot(sum(p[0] for p in c) / len(c) - last[0], sum(p[1] for p in c) / len(c) - last[1]))
+        for cand in coarse[: cfg.acquire_candidates]:
+            res = self._measure_window(image, cand, cfg.window_margin_px)
+            if res is None or not res.found or res.one_disc is not None or res.confidence < cfg.accept_confidence:
+                continue
+            score = res.confidence
+            ref = seed if seed is not None else last
+            if ref is not None:
+                score -= 0.5 * math.hypot(res.centre_px[0] - ref[0], res.centre_px[1] - ref[1]) / cfg.reacquire_distance_px
+            if seed is not None and math.hypot(res.centre_px[0] - seed[0], res.centre_px[1] - seed[1]) > cfg.seed_radius_px:
+                continue
+            if score > best_score:
+                best, best_score = res, score
+                if best.confidence >= 1.0 and ref is None:
                     break
         return best
 
     def _plausible(self, raw: list[tuple], x0: int, y0: int, f: int, which: int) -> list[Blob]:
-        """Blobs whose size fits the patch at their position, in full-resolution pixels."""
+        """Blobs whose size fits the patch at their position (and what was learned of it),
+        in full-resolution pixels."""
         out: list[Blob] = []
         lo_l, hi_l = self.config.area_limits
         lo_g, hi_g = self.config.area_tolerance
         # subsampled areas are coarse: widen the limits there
         lo, hi = (lo_l * 0.5, hi_l * 1.6) if f > 1 else (lo_l, hi_l)
+        models = self.track.models
+        m = models[which] if models is not None else None
+        llo, lhi = self.config.learned_area_limits
+        if f > 1:
+            llo, lhi = llo * 0.5, lhi * 1.6
         if len(raw) > 200:  # a noisy mask: keep the biggest blobs only
             raw = sorted(raw, key=lambda b: b[4])[-200:]
         a_scale = f * f
@@ -531,6 +781,10 @@ class MarkerTracker:
             u = (x + (bw - 1) * 0.5) * f + x0
             v = (y + (bh - 1) * 0.5) * f + y0
             exp = self._expected_area(u, v, which)
+            if m is not None and m.area_ratio > 0:
+                lr = (area_px / exp if exp else area_px) / m.area_ratio
+                if not llo <= lr <= lhi:
+                    continue
             if exp is None:
                 if area_px >= 2 * a_scale:
                     out.append((x, y, bw, bh, area_px, u, v, 1.0))
@@ -547,7 +801,8 @@ class MarkerTracker:
         if not fronts:
             return []
         if not self._two:
-            ranked = sorted(fronts, key=lambda b: -(b[7] * 1e6 + b[4]))  # plausible size first, then largest
+            # plausible size first, then disc-like (a strip of shade is not a target), then largest
+            ranked = sorted(fronts, key=lambda b: -(b[7] * 1e6 + round(_disc_likeness(b), 1) * 1e5 + b[4]))
             return [[(b[5], b[6])] for b in ranked]
         rears = blobs[1]
         tol = cfg.spacing_limit + 0.25  # subsampled positions are coarse
@@ -555,7 +810,7 @@ class MarkerTracker:
         scored = []
         for fb in fronts:
             for rb in rears:
-                sp_exp = self._expected_spacing(0.5 * (fb[5] + rb[5]), 0.5 * (fb[6] + rb[6]))
+                sp_exp = self._expected_spacing(0.5 * (fb[5] + rb[5]), 0.5 * (fb[6] + rb[6])) or self.track.spacing_px
                 q = 0.25 * (fb[7] + rb[7])
                 if sp_exp:
                     ratio = math.hypot(fb[5] - rb[5], fb[6] - rb[6]) / sp_exp

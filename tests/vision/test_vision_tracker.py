@@ -147,7 +147,13 @@ def test_partial_and_full_occlusion_lower_the_confidence(renderer, sw_config):
         img = base.image.copy()
         paint_over(img, front, r_px, fraction)
         (res,) = loc.localise(img, t)
-        assert res.measurement.pose is None or res.measurement.confidence < TRUST, fraction
+        m = res.measurement
+        # never a confident two-disc pose from a cut disc: either unsure, or the one-disc
+        # fallback from the rear disc alone (flagged, heading not measured, at the truth)
+        if m.pose is not None and m.confidence >= TRUST:
+            assert res.track.one_disc == "rear" and res.track.front is None, fraction
+            assert math.isnan(m.pose.theta_rad) and m.position_noise_m > 0.002
+            assert math.hypot(m.pose.x_m - truth.x_m, m.pose.y_m - truth.y_m) < 0.003, fraction
 
 
 def test_loss_and_reacquisition(renderer, sw_config):
@@ -231,18 +237,28 @@ def test_driving_under_an_occluder_loses_and_refinds_without_jumping(sw_config):
     cfg = sw_config.with_(distractors=(cable,))
     r = MarkerRenderer(cfg, seed=6)
     loc = Localiser(cfg.camera, cfg.markers)
-    seen_hidden = seen_after = False
+    seen_after = False
+    one_disc = {"front": [], "rear": []}
     for k in range(60):
         truth = Pose2D(-0.25 + 0.009 * k, 0.2, 0.0)  # 0.27 m/s along +x, under the cable around k = 28
         frame = r.render(k / 30, {"robot": truth}, index=k, velocities={"robot": (0.27, 0.0, 0.0)})
-        (m,) = loc.measure(frame)
+        (loc_res,) = loc.localise(frame.image, frame.capture_time_s)
+        m = loc_res.measurement
         if m.pose is not None and m.confidence >= TRUST:
             # whenever it claims to know, it is right: no jump onto anything else
-            assert math.hypot(m.pose.x_m - truth.x_m, m.pose.y_m - truth.y_m) < 0.004, k
+            err = math.hypot(m.pose.x_m - truth.x_m, m.pose.y_m - truth.y_m)
+            assert err < 0.004, k
             seen_after |= truth.x_m > 0.15
-        elif abs(truth.x_m) < 0.05:
-            seen_hidden = True
-    assert seen_hidden and seen_after
+            if loc_res.track.one_disc:
+                # one disc under the cable: position from the other and the predicted heading
+                assert math.isnan(m.pose.theta_rad) and m.position_noise_m > 0.002
+                one_disc[loc_res.track.one_disc].append(err)
+        else:
+            assert k == 0 or abs(truth.x_m) < 0.1, k  # lost only while under the cable (k 0: tentative)
+    # the front disc goes under first (the rear one carries the pose), then the rear one
+    assert len(one_disc["rear"]) >= 4 and len(one_disc["front"]) >= 4
+    assert max(one_disc["rear"] + one_disc["front"]) < 0.002
+    assert seen_after
 
 
 def test_a_disc_cut_by_the_image_border_is_not_trusted(renderer, sw_config):
