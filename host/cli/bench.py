@@ -42,5 +42,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"benchmark '{args.target}' is not available in this version")
     from host.cli import print_summary
 
-    print_summary(args._bench(args), args.json)
-    return 0
+    from host.cli.exit_codes import ExitCode
+
+    result = args._bench(args)
+    print_summary(result, args.json)
+    # a bench that states goals and misses them says so in its exit status
+    return int(ExitCode.GOALS_MISSED) if result.get("goals_met") is False else int(ExitCode.OK)

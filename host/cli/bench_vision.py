@@ -2,16 +2,26 @@
 
 Frames come from the software camera (bench geometry, noise, blur, lighting gradient and
 shadow, JPEG, motion blur) along a figure-eight over the table. Every timing is the median
-per frame; each frame is freshly copied before each timed call so every contender starts
-from the same cache state, and the three passes (tracking, acquisition, reference) run over
-the same chunk of frames in turn. OpenCV runs single-threaded (``--threads``) so the ratios
-compare the algorithms, not the core count.
+per frame; each frame is freshly copied before each timed call.
+
+**Cold (the headline, ``track_speedup``, ``acquire_speedup``)**: per frame the reference,
+the tracker and the acquisition run in turn on that frame, so each starts with its code
+and data evicted by the others' full-frame work — as in the loop, where the tracker runs
+between rendering, the estimator and the controller. **Warm (``*_warm``)**: the three
+passes each run over a chunk of 30 frames in a row (the tracker's best case).
+OpenCV runs single-threaded (``--threads``) so the ratios compare the algorithms, not the
+core count. ``--runs N`` repeats everything and reports the medians, with min-max of the
+speed-ups (``*_min``, ``*_max``).
 
 Accuracy is against ground truth. ``rms_px`` / ``reference_rms_px`` are the patch-centre
 errors on the scene without look-alike objects (the reference would otherwise lock onto
 the largest look-alike, see ``reference_correct_with_lookalikes``); ``heading_rms_deg`` and
 ``position_rms_mm`` are the floor pose errors of the tracker; the ``*_lookalikes`` keys
 repeat the tracker's figures on the default scene with look-alikes.
+
+Goals (``goals_met``, ``misses``; exit status 4 when missed): cold track speed-up >= 10,
+cold acquisition speed-up >= 5, rms_px <= 0.25 and not above the reference's,
+heading_rms_deg <= 0.5, render_fps >= 500.
 """
 
 from __future__ import annotations
@@ -31,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: per-core comparison)")
     parser.add_argument("--no-720p", action="store_true", help="skip the 1280x720 figures")
+    parser.add_argument("--runs", type=int, default=5, help="repeat and report medians (default 5)")
 
 
 def _trajectory(t: float) -> tuple[Any, tuple[float, float, float]]:
@@ -72,42 +83,57 @@ def _scene(cfg, n: int, seed: int, measure_reference: bool) -> dict[str, Any]:
     renderer = MarkerRenderer(cfg, seed=seed)
     loc = Localiser(cfg.camera, cfg.markers)
     tracker = loc.trackers[0]
+    warm_tracker = Localiser(cfg.camera, cfg.markers).trackers[0]
     robot = cfg.markers.robots[0]
     dt = 1.0 / cfg.fps
     track_s, acq_s, ref_s = [], [], []
+    track_w, acq_w, ref_w = [], [], []
     px, ref_px, head, pos = [], [], [], []
     ref_correct = 0
     confident = 0
+    clock = time.perf_counter
     for start in range(0, n, CHUNK):
         frames = []
         for k in range(start, min(n, start + CHUNK)):
             pose, vel = _trajectory(k * dt)
             frames.append(renderer.render(k * dt, {"robot": pose}, k, {"robot": vel}, reference_poses={"robot": pose}))
-        # pass 1: tracking (the loop's per-frame cost), state carried across frames
-        results = []
+        # cold: per frame reference, tracker, acquisition in turn (the loop's situation)
+        results, refs = [], []
         for f in frames:
             img = f.image.copy()
-            t0 = time.perf_counter()
+            t0 = clock()
+            ref = reference_track(img, robot)
+            ref_s.append(clock() - t0)
+            refs.append(ref)
+            img = f.image.copy()
+            t0 = clock()
             res = tracker.update(img, f.capture_time_s)
-            track_s.append(time.perf_counter() - t0)
+            track_s.append(clock() - t0)
             results.append(res)
-        # pass 2: acquisition (what a lost frame costs)
-        for f in frames:
             img = f.image.copy()
-            t0 = time.perf_counter()
+            t0 = clock()
             tracker.acquire(img)
-            acq_s.append(time.perf_counter() - t0)
-        # pass 3: the tutorial reference
-        refs = []
+            acq_s.append(clock() - t0)
+        # warm: each over the chunk in a row
         for f in frames:
             img = f.image.copy()
-            t0 = time.perf_counter()
-            refs.append(reference_track(img, robot))
-            ref_s.append(time.perf_counter() - t0)
+            t0 = clock()
+            warm_tracker.update(img, f.capture_time_s)
+            track_w.append(clock() - t0)
+        for f in frames:
+            img = f.image.copy()
+            t0 = clock()
+            warm_tracker.acquire(img)
+            acq_w.append(clock() - t0)
+        for f in frames:
+            img = f.image.copy()
+            t0 = clock()
+            reference_track(img, robot)
+            ref_w.append(clock() - t0)
         for f, res, ref in zip(frames, results, refs):
             tp = f.truth["patch_px"]["robot"]
             truth_uv = [tp["front"], tp["rear"]]
-            if res.found and res.confidence >= 0.5 and res.rear is not None:
+            if res.found and res.confidence >= 0.5 and res.rear is not None and res.front is not None:
                 confident += 1
                 for o, t in zip((res.front, res.rear), truth_uv):
                     px.append(math.hypot(o.uv_px[0] - t[0], o.uv_px[1] - t[1]))
@@ -121,10 +147,14 @@ def _scene(cfg, n: int, seed: int, measure_reference: bool) -> dict[str, Any]:
             if measure_reference:
                 ref_px += errs
     rms = lambda a: float(np.sqrt(np.mean(np.square(a)))) if a else float("nan")  # noqa: E731
+    med = lambda a: 1000 * float(np.median(a))  # noqa: E731
     return {
-        "track_ms": 1000 * float(np.median(track_s)),
-        "acquire_ms": 1000 * float(np.median(acq_s)),
-        "reference_ms": 1000 * float(np.median(ref_s)),
+        "track_ms": med(track_s),
+        "acquire_ms": med(acq_s),
+        "reference_ms": med(ref_s),
+        "track_ms_warm": med(track_w),
+        "acquire_ms_warm": med(acq_w),
+        "reference_ms_warm": med(ref_w),
         "rms_px": rms(px),
         "reference_rms_px": rms(ref_px),
         "heading_rms_deg": rms(head),
@@ -134,69 +164,108 @@ def _scene(cfg, n: int, seed: int, measure_reference: bool) -> dict[str, Any]:
     }
 
 
-def run(args: argparse.Namespace) -> dict:
-    import cv2
-
+def _one_run(args: argparse.Namespace, run_index: int) -> dict[str, float]:
     from host.vision import BENCH_CAMERA_720P_YAML, BENCH_FLOOR_YAML
     from host.vision.geometry import load_camera_model
     from sim.camera import load_software_camera_config
 
+    base = load_software_camera_config(drop_probability=0.0)
+    clean = base.with_(distractors=())
+    n = max(30, int(args.frames))
+    seed = args.seed + 10 * run_index
+    a = _scene(clean, n, seed, measure_reference=True)
+    b = _scene(base, n, seed + 1, measure_reference=False)
+    render_fps = _render_fps(base.with_(drop_probability=0.0), n, seed)
+    out: dict[str, float] = {
+        "acquire_ms": a["acquire_ms"],
+        "track_ms": a["track_ms"],
+        "reference_ms": a["reference_ms"],
+        "acquire_speedup": a["reference_ms"] / a["acquire_ms"],
+        "track_speedup": a["reference_ms"] / a["track_ms"],
+        "acquire_ms_warm": a["acquire_ms_warm"],
+        "track_ms_warm": a["track_ms_warm"],
+        "reference_ms_warm": a["reference_ms_warm"],
+        "acquire_speedup_warm": a["reference_ms_warm"] / a["acquire_ms_warm"],
+        "track_speedup_warm": a["reference_ms_warm"] / a["track_ms_warm"],
+        "rms_px": a["rms_px"],
+        "reference_rms_px": a["reference_rms_px"],
+        "heading_rms_deg": a["heading_rms_deg"],
+        "position_rms_mm": a["position_rms_mm"],
+        "render_fps": render_fps,
+        "confident_fraction": a["confident_fraction"],
+        "rms_px_lookalikes": b["rms_px"],
+        "heading_rms_deg_lookalikes": b["heading_rms_deg"],
+        "confident_fraction_lookalikes": b["confident_fraction"],
+        "reference_correct_with_lookalikes": b["reference_correct"],
+        "track_speedup_lookalikes": b["reference_ms"] / b["track_ms"],
+    }
+    if not args.no_720p:
+        cam720 = load_camera_model(BENCH_CAMERA_720P_YAML, BENCH_FLOOR_YAML)
+        c = _scene(clean.with_(camera=cam720), max(30, n // 2), seed + 2, measure_reference=True)
+        out.update(
+            {
+                "acquire_ms_1280x720": c["acquire_ms"],
+                "track_ms_1280x720": c["track_ms"],
+                "reference_ms_1280x720": c["reference_ms"],
+                "acquire_speedup_1280x720": c["reference_ms"] / c["acquire_ms"],
+                "track_speedup_1280x720": c["reference_ms"] / c["track_ms"],
+                "rms_px_1280x720": c["rms_px"],
+                "reference_rms_px_1280x720": c["reference_rms_px"],
+            }
+        )
+    return out
+
+
+GOALS = (
+    ("track_speedup", ">=", 10.0),
+    ("acquire_speedup", ">=", 5.0),
+    ("rms_px", "<=", 0.25),
+    ("heading_rms_deg", "<=", 0.5),
+    ("render_fps", ">=", 500.0),
+)
+
+
+def goal_misses(out: dict[str, Any]) -> list[str]:
+    """The goals a result misses, each as 'key value < goal' (empty: all met)."""
+    misses = []
+    for key, op, goal in GOALS:
+        v = out.get(key)
+        ok = v is not None and math.isfinite(v) and (v >= goal if op == ">=" else v <= goal)
+        if not ok:
+            misses.append(f"{key} {v} {'<' if op == '>=' else '>'} {goal}")
+    if not out["rms_px"] <= out["reference_rms_px"]:
+        misses.append(f"rms_px {out['rms_px']} > reference_rms_px {out['reference_rms_px']}")
+    return misses
+
+
+def run(args: argparse.Namespace) -> dict:
+    import os
+
+    import cv2
+
     threads_before = cv2.getNumThreads()
     cv2.setNumThreads(max(1, int(args.threads)))
     try:
-        base = load_software_camera_config(drop_probability=0.0)
-        clean = base.with_(distractors=())
-        n = max(30, int(args.frames))
-        a = _scene(clean, n, args.seed, measure_reference=True)
-        b = _scene(base, n, args.seed + 1, measure_reference=False)
-        render_fps = _render_fps(base.with_(drop_probability=0.0), n, args.seed)
-        out: dict[str, Any] = {
-            "acquire_ms": round(a["acquire_ms"], 4),
-            "track_ms": round(a["track_ms"], 4),
-            "reference_ms": round(a["reference_ms"], 4),
-            "acquire_speedup": round(a["reference_ms"] / a["acquire_ms"], 2),
-            "track_speedup": round(a["reference_ms"] / a["track_ms"], 2),
-            "rms_px": round(a["rms_px"], 4),
-            "reference_rms_px": round(a["reference_rms_px"], 4),
-            "heading_rms_deg": round(a["heading_rms_deg"], 4),
-            "position_rms_mm": round(a["position_rms_mm"], 4),
-            "render_fps": round(render_fps, 1),
-            "confident_fraction": round(a["confident_fraction"], 4),
-            "rms_px_lookalikes": round(b["rms_px"], 4),
-            "heading_rms_deg_lookalikes": round(b["heading_rms_deg"], 4),
-            "confident_fraction_lookalikes": round(b["confident_fraction"], 4),
-            "reference_correct_with_lookalikes": round(b["reference_correct"], 4),
-            "track_speedup_lookalikes": round(b["reference_ms"] / b["track_ms"], 2),
-        }
-        if not args.no_720p:
-            cam720 = load_camera_model(BENCH_CAMERA_720P_YAML, BENCH_FLOOR_YAML)
-            c = _scene(clean.with_(camera=cam720), max(30, n // 2), args.seed + 2, measure_reference=True)
-            out.update(
-                {
-                    "acquire_ms_1280x720": round(c["acquire_ms"], 4),
-                    "track_ms_1280x720": round(c["track_ms"], 4),
-                    "reference_ms_1280x720": round(c["reference_ms"], 4),
-                    "acquire_speedup_1280x720": round(c["reference_ms"] / c["acquire_ms"], 2),
-                    "track_speedup_1280x720": round(c["reference_ms"] / c["track_ms"], 2),
-                    "rms_px_1280x720": round(c["rms_px"], 4),
-                    "reference_rms_px_1280x720": round(c["reference_rms_px"], 4),
-                }
-            )
-        out.update(
-            {
-                "frames": n,
-                "opencv_threads": max(1, int(args.threads)),
-                "opencv": cv2.__version__,
-                "goals_met": bool(
-                    out["track_speedup"] >= 10
-                    and out["acquire_speedup"] >= 5
-                    and out["rms_px"] <= 0.25
-                    and out["heading_rms_deg"] <= 0.5
-                    and out["rms_px"] <= out["reference_rms_px"]
-                    and out["render_fps"] >= 500
-                ),
-            }
-        )
-        return out
+        runs = [_one_run(args, i) for i in range(max(1, int(args.runs)))]
     finally:
         cv2.setNumThreads(threads_before)
+    out: dict[str, Any] = {}
+    for key in runs[0]:
+        vals = [r[key] for r in runs]
+        out[key] = round(float(np.median(vals)), 4)
+        if key.endswith("_speedup") or key.endswith("_speedup_warm"):
+            out[key + "_min"] = round(float(min(vals)), 2)
+            out[key + "_max"] = round(float(max(vals)), 2)
+    misses = goal_misses(out)
+    out.update(
+        {
+            "frames": max(30, int(args.frames)),
+            "runs": len(runs),
+            "opencv_threads": max(1, int(args.threads)),
+            "opencv": cv2.__version__,
+            "load_average": round(os.getloadavg()[0], 2),
+            "goals_met": not misses,
+            "misses": misses,
+        }
+    )
+    return out

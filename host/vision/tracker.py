@@ -581,16 +581,16 @@ class MarkerTracker:
         if len(obs) == 1:
             if obs[0] is None:
                 return None
-            return self._result([obs[0]], pred, None)
+            return self._result([obs[0]], pred, None, confs)
         good = [c >= self.config.accept_confidence for c in confs]
         if good[0] and good[1]:
-            return self._result([obs[0], obs[1]], pred, None)
+            return self._result([obs[0], obs[1]], pred, None, confs)
         if good[0] != good[1]:
             j = 0 if good[0] else 1
-            return self._result([obs[j]], [pred[j]], ("front", "rear")[j])
+            return self._result([obs[j]], [pred[j]], ("front", "rear")[j], [confs[j]])
         # neither is good on its own: the pair decides (both present), else nothing
         if obs[0] is not None and obs[1] is not None:
-            return self._result([obs[0], obs[1]], pred, None)
+            return self._result([obs[0], obs[1]], pred, None, confs)
         return None
 
     def _patch_confidence(self, o: PatchObservation, i: int) -> float:
@@ -688,12 +688,11 @@ class MarkerTracker:
             q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
         return PatchObservation((u, v), area, exp, q, colour)
 
-    def _result(self, obs: list[PatchObservation], pred: list[Point] | None, one_disc: str | None) -> TrackResult:
-        """Confidence from the patch areas, the spacing and the jump from the prediction."""
+    def _result(self, obs: list[PatchObservation], pred: list[Point] | None, one_disc: str | None,
+                confs: list[float]) -> TrackResult:
+        """Confidence from the patch confidences, the spacing and the jump from the prediction."""
         cfg = self.config
-        conf = 1.0
-        for i, o in enumerate(obs):
-            conf = min(conf, self._patch_confidence(o, i if one_disc is None else ("front", "rear").index(one_disc)))
+        conf = min(1.0, *confs)
         if len(obs) == 2:
             (fu, fv), (ru, rv) = obs[0].uv_px, obs[1].uv_px
             centre = (0.5 * (fu + ru), 0.5 * (fv + rv))

@@ -148,12 +148,16 @@ def test_live_reader_keeps_only_the_newest_frame(clip):
 
 
 def test_bench_vision_reports_every_key_and_its_accuracy():
-    r = run_host("bench", "vision", "--json", "--frames", "60", "--no-720p")
-    assert r.returncode == 0, r.stderr
+    r = run_host("bench", "vision", "--json", "--frames", "60", "--no-720p", "--runs", "1")
     s = json.loads(r.stdout.strip().splitlines()[-1])
+    # timing goals may miss on a loaded machine: then the status says so (4), never a crash
+    assert r.returncode == (0 if s["goals_met"] else 4), r.stderr
+    assert s["goals_met"] == (not s["misses"]) and s["runs"] == 1
     for key in ("acquire_ms", "track_ms", "reference_ms", "acquire_speedup", "track_speedup", "rms_px",
-                "reference_rms_px", "heading_rms_deg", "render_fps"):
-        assert key in s and isinstance(s[key], (int, float))
+                "reference_rms_px", "heading_rms_deg", "render_fps", "track_speedup_warm", "acquire_speedup_warm",
+                "track_ms_warm", "track_speedup_min", "track_speedup_max", "load_average"):
+        assert key in s and isinstance(s[key], (int, float)), key
+    assert s["track_speedup"] == pytest.approx(s["reference_ms"] / s["track_ms"], rel=0.01)
     # accuracy only: timing goals are checked by running the benchmark, never by a test
     assert s["rms_px"] <= 0.25 and s["heading_rms_deg"] <= 0.5
     assert s["rms_px"] <= s["reference_rms_px"]
