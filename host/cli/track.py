@@ -1,9 +1,16 @@
 """``host track VIDEO``: run the tracker over a video or image sequence, write a CSV.
 
-Columns: ``frame, t_s, u_px, v_px, found, confidence`` (plus ``robot`` when the marker file
-lists several), and with ``--calibration`` + ``--floor`` also ``x_m, y_m`` and, for a
-two-patch marker, ``theta_rad``. ``--json`` prints ``frames``, ``found``, ``ms_per_frame``
-(tracking only) and ``ms_per_frame_total`` (with decoding) as the last stdout line.
+Columns: ``frame, t_s, u_px, v_px, found, confidence, area_px, state`` (plus ``robot``
+when the marker file lists several; ``discs`` for a two-disc marker: 2, or 1 for the
+one-disc fallback), and with ``--calibration`` + ``--floor`` also ``x_m, y_m`` and, for a
+two-patch marker, ``theta_rad``. ``state`` is ``tracking``, ``reacquired`` (found by a
+whole-frame search after the target was lost) or ``lost``. A position is written only when
+the tracker trusts it (confidence >= 0.5): a freshly (re-)acquired target is confirmed on
+the next frame first. ``--at U,V`` seeds the target (the first lock must be within 25 px
+of it), ``--roi X,Y,W,H`` limits every search to that region, ``--start-frame`` /
+``--end-frame`` choose the frames (0-based, end exclusive). ``--json`` prints ``frames``,
+``found``, ``ms_per_frame`` (tracking only) and ``ms_per_frame_total`` (with decoding) as
+the last stdout line.
 """
 
 from __future__ import annotations
@@ -29,6 +36,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--radius-m", type=float, default=0.0, help="single-colour target radius in metres (enables size checks)")
     p.add_argument("--height-m", type=float, default=0.0, help="single-colour target height above the floor in metres")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate for image sequences (t_s = frame / fps)")
+    p.add_argument("--at", metavar="U,V", help="seed: the target's pixel in the first frame tracked (what you would click)")
+    p.add_argument("--roi", metavar="X,Y,W,H", help="search only inside this pixel region")
+    p.add_argument("--start-frame", type=int, default=0, metavar="N", help="first frame to track (0-based)")
+    p.add_argument("--end-frame", type=int, default=None, metavar="N", help="stop before this frame")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     return p
 
@@ -43,6 +54,39 @@ def _triple(text: str, what: str) -> tuple[int, int, int]:
     if len(vals) != 3:
         raise CliError(f"{what} '{text}' must be three comma-separated numbers")
     return vals  # type: ignore[return-value]
+
+
+def _numbers(text: str, what: str, n: int) -> tuple[float, ...]:
+    from host.cli import CliError
+
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise CliError(f"{what} '{text}' must be {n} comma-separated numbers (pixels)")
+    return vals
+
+
+TRUST = 0.5  # below this the position is not written (the loop treats it as lost too)
+
+
+class _States:
+    """Per robot: ``tracking``; ``reacquired`` on the first trusted frame after a loss; ``lost``."""
+
+    def __init__(self) -> None:
+        self._locked: set[str] = set()  # robots found at least once
+        self._prev: dict[str, bool] = {}  # robot -> the previous frame had a position
+
+    def __call__(self, found: bool, robot: str) -> str:
+        before = self._prev.get(robot)
+        self._prev[robot] = found
+        if not found:
+            return "lost"
+        if robot in self._locked and before is False:
+            return "reacquired"
+        self._locked.add(robot)
+        return "tracking"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,14 +109,30 @@ def run(args: argparse.Namespace) -> int:
         markers = MarkerSet.load(Path(args.markers) if args.markers else BENCH_MARKER_YAML)
     two = any(r.rear is not None for r in markers.robots)
     several = len(markers.robots) > 1
-    # without geometry the expected patch sizes are unknown: only colour and shape decide
-    loc = Localiser(model, markers)
+    from host.vision.tracker import TrackerConfig
+
+    seed = _numbers(args.at, "--at", 2) if args.at else None
+    roi = None
+    if args.roi:
+        x, y, w, h = (int(round(v)) for v in _numbers(args.roi, "--roi", 4))
+        if w < 8 or h < 8 or x < 0 or y < 0:
+            raise CliError(f"--roi {args.roi}: the region must start inside the image and be at least 8x8 pixels")
+        roi = (x, y, w, h)
+    if args.start_frame < 0 or (args.end_frame is not None and args.end_frame <= args.start_frame):
+        raise CliError("--start-frame must be >= 0 and --end-frame greater than it")
+    if seed is not None and roi is not None and not (roi[0] <= seed[0] < roi[0] + roi[2] and roi[1] <= seed[1] < roi[1] + roi[3]):
+        raise CliError(f"--at {args.at} is outside --roi {args.roi}")
+    # without geometry the expected patch sizes are unknown: colour, shape and what is
+    # learned of the target once found decide
+    loc = Localiser(model, markers, TrackerConfig(seed_px=seed, roi_px=roi))
 
     cam = open_camera(args.video, CameraSourceConfig(sequence_fps=args.fps))
-    fields = (["robot"] if several else []) + ["frame", "t_s", "u_px", "v_px", "found", "confidence"]
+    fields = (["robot"] if several else []) + ["frame", "t_s", "u_px", "v_px", "found", "confidence", "area_px", "state"]
+    fields += ["discs"] if two else []
     if model is not None:
         fields += ["x_m", "y_m"] + (["theta_rad"] if two else [])
     n_frames = n_found = 0
+    states = _States()
     track_s = 0.0
     t_start = time.perf_counter()
     out = Path(args.csv)
@@ -87,15 +147,22 @@ def run(args: argparse.Namespace) -> int:
                     break
                 if frame is None:
                     continue
+                if frame.index < args.start_frame:
+                    continue
+                if args.end_frame is not None and frame.index >= args.end_frame:
+                    break
+                if roi is not None and (roi[0] + roi[2] > frame.image.shape[1] or roi[1] + roi[3] > frame.image.shape[0]):
+                    raise CliError(f"--roi {args.roi} does not fit in the {frame.image.shape[1]}x{frame.image.shape[0]} frames")
                 t0 = time.perf_counter()
                 results = loc.localise(frame.image, frame.capture_time_s)
                 track_s += time.perf_counter() - t0
                 n_frames += 1
                 for res in results:
-                    m = res.measurement
-                    found = res.track.found and (m.pose is not None or model is None)
+                    m, tr = res.measurement, res.track
+                    found = tr.found and m.confidence >= TRUST and (m.pose is not None or model is None)
                     n_found += int(found)
-                    uv = res.track.centre_px if res.track.found else None
+                    uv = tr.centre_px if found else None
+                    area = tr.area_px if found else None
                     row = ([m.robot] if several else []) + [
                         frame.index,
                         f"{frame.capture_time_s:.6f}",
@@ -103,9 +170,13 @@ def run(args: argparse.Namespace) -> int:
                         f"{uv[1]:.3f}" if uv else "",
                         int(found),
                         f"{m.confidence:.3f}",
+                        f"{area:.1f}" if area is not None else "",
+                        states(found, m.robot),
                     ]
+                    if two:
+                        row.append((1 if tr.one_disc else 2) if found else "")
                     if model is not None:
-                        p = m.pose
+                        p = m.pose if found else None
                         row += [f"{p.x_m:.5f}" if p else "", f"{p.y_m:.5f}" if p else ""]
                         if two:
                             row.append(f"{p.theta_rad:.5f}" if p and not math.isnan(p.theta_rad) else "")

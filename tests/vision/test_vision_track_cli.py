@@ -47,10 +47,16 @@ def test_track_video_with_calibration(clip, tmp_path):
                  "--floor", str(BENCH_FLOOR_YAML), "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
-    assert s["frames"] == 40 and s["found"] == 40
+    # the first frame is the tentative lock (confirmed on the next): no position written
+    assert s["frames"] == 40 and s["found"] == 39
     assert s["ms_per_frame"] > 0 and s["ms_per_frame_total"] >= s["ms_per_frame"]
     rows = read_csv(out)
-    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "x_m", "y_m", "theta_rad"]
+    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "area_px", "state", "discs",
+                             "x_m", "y_m", "theta_rad"]
+    assert rows[0]["state"] == "lost" and rows[0]["x_m"] == ""
+    assert {r["state"] for r in rows[1:]} == {"tracking"} and {r["discs"] for r in rows[1:]} == {"2"}
+    # a 1.8 cm disc seen from 1.52 m with the bench lens: ~150 px
+    assert all(100 < float(r["area_px"]) < 200 for r in rows[1:])
     assert len(rows) == 40
     for row, (pose, _uv, _f) in zip(rows[2:], truths[2:]):  # the decoder adds its own JPEG pass
         assert float(row["confidence"]) == 1.0
@@ -65,8 +71,8 @@ def test_track_single_colour_in_pixels(clip, tmp_path):
     r = run_host("track", str(d / "seq" / "*.png"), "--csv", str(out), "--hsv", "45,100,50", "75,255,255", "--json")
     assert r.returncode == 0, r.stderr
     rows = read_csv(out)
-    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence"]
-    for row, (_p, _uv, front) in zip(rows, truths):
+    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "area_px", "state"]
+    for row, (_p, _uv, front) in zip(rows[1:], truths[1:]):
         assert row["found"] == "1"
         assert math.hypot(float(row["u_px"]) - front[0], float(row["v_px"]) - front[1]) < 0.5
 
@@ -76,7 +82,7 @@ def test_track_bgr_bounds_and_a_directory(clip, tmp_path):
     out = tmp_path / "out.csv"
     r = run_host("track", str(d / "seq"), "--csv", str(out), "--bgr", "0,90,0", "110,255,120", "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.strip().splitlines()[-1])["found"] == 40
+    assert json.loads(r.stdout.strip().splitlines()[-1])["found"] == 39
 
 
 def test_track_bad_input_is_one_line(clip, tmp_path):
