@@ -55,8 +55,9 @@ def test_track_video_with_calibration(clip, tmp_path):
                              "x_m", "y_m", "theta_rad"]
     assert rows[0]["state"] == "lost" and rows[0]["x_m"] == ""
     assert {r["state"] for r in rows[1:]} == {"tracking"} and {r["discs"] for r in rows[1:]} == {"2"}
-    # a 1.8 cm disc seen from 1.52 m with the bench lens: ~150 px
-    assert all(100 < float(r["area_px"]) < 200 for r in rows[1:])
+    # a 1.8 cm disc 1.43 m below the bench lens (fx 458 px): pi (0.018 * 458 / 1.43)^2 ~ 104 px
+    areas = [float(r["area_px"]) for r in rows[1:]]
+    assert 90 < min(areas) and max(areas) < 125 and max(areas) / min(areas) < 1.15
     assert len(rows) == 40
     for row, (pose, _uv, _f) in zip(rows[2:], truths[2:]):  # the decoder adds its own JPEG pass
         assert float(row["confidence"]) == 1.0
