@@ -34,6 +34,8 @@ class FloorResult:
     error_max_mm: float
     points: int
     reprojection_rms_px: float
+    corners_px: np.ndarray | None = None  # the image points used (N x 2), for previews
+    reprojected_px: np.ndarray | None = None  # the floor points projected through the fit
 
     def summary(self) -> dict:
         return {
@@ -68,7 +70,8 @@ def _solve(intr: CameraIntrinsics, obj: np.ndarray, img: np.ndarray, source: str
     back = model.pixel_to_floor(img.reshape(-1, 2), float(obj[0, 2]) if planar else 0.0)
     err_mm = 1000 * np.hypot(*(back - obj[:, :2]).T)
     pose = FloorPose(pose.rvec, pose.tvec_m, float(np.sqrt(np.mean(err_mm**2))), source)
-    return FloorResult(pose, float(np.sqrt(np.mean(err_mm**2))), float(err_mm.max()), len(obj), rms_px)
+    return FloorResult(pose, float(np.sqrt(np.mean(err_mm**2))), float(err_mm.max()), len(obj), rms_px,
+                       img.reshape(-1, 2), proj.reshape(-1, 2))
 
 
 def _orient(grid: np.ndarray) -> np.ndarray:

@@ -182,9 +182,13 @@ def calibrate_files(paths: Sequence[Path], board: BoardSpec, flags: int = 0) -> 
     return calibrate([(str(p), read_gray(Path(p))) for p in paths], board, flags)
 
 
-def collect_views(camera, board: BoardSpec, n_views: int, min_shift_px: float = 40.0, timeout_s: float = 120.0) -> list[tuple[str, np.ndarray]]:
+def collect_views(camera, board: BoardSpec, n_views: int, min_shift_px: float = 40.0, timeout_s: float = 120.0,
+                  on_frame=None, on_view=None, stop=None) -> list[tuple[str, np.ndarray]]:
     """Collect views of the board from a live camera: a frame is kept when the board is found
-    and has moved at least ``min_shift_px`` (mean corner shift) since the last kept view."""
+    and has moved at least ``min_shift_px`` (mean corner shift) since the last kept view.
+
+    ``on_frame(image)`` sees every frame, ``on_view(corners, views)`` every kept view (the
+    browser preview); ``stop()`` returning True ends the collection early."""
     import time
 
     views: list[tuple[str, np.ndarray]] = []
@@ -197,8 +201,12 @@ def collect_views(camera, board: BoardSpec, n_views: int, min_shift_px: float = 
             frame = camera.read(timeout_s=1.0)
         except EndOfStream:  # a recorded clip or an image folder given as the camera
             break
+        if stop is not None and stop():
+            break
         if frame is None:
             continue
+        if on_frame is not None:
+            on_frame(frame.image)
         gray = cv2.cvtColor(frame.image, cv2.COLOR_BGR2GRAY)
         corners = find_corners(gray, board)
         if corners is None:
@@ -207,6 +215,8 @@ def collect_views(camera, board: BoardSpec, n_views: int, min_shift_px: float = 
             continue
         last = corners
         views.append((f"frame{frame.index}", gray))
+        if on_view is not None:
+            on_view(corners, views)
         log.info("view %d/%d collected (frame %d)", len(views), n_views, frame.index)
     if len(views) < n_views:
         log.warning("collected %d of %d views before the timeout", len(views), n_views)

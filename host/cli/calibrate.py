@@ -30,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     i.add_argument("--camera", metavar="SPEC", help="collect views live from this camera instead of IMAGES")
     i.add_argument("--views", type=int, default=15, help="views to collect with --camera (default 15)")
     i.add_argument("--save-views", metavar="DIR", help="with --camera: also save the collected views here")
+    i.add_argument("--view", metavar="[HOST:]PORT", help="with --camera: show the views so far (coverage, RMS) in the browser")
     _add_json(i)
 
     f = kinds.add_parser("floor", help="the floor's pose from a board lying on it or from measured floor points")
@@ -42,6 +43,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     f.add_argument("--points", metavar="CSV", help="instead of a board: u_px,v_px,x_m,y_m per line (>= 4 points)")
     f.add_argument("--camera", metavar="SPEC", help="grab the frame live instead of IMAGE")
     f.add_argument("--save-frame", metavar="PNG", help="with --camera: save the grabbed frame")
+    f.add_argument("--view", metavar="[HOST:]PORT", help="with --camera: preview the detected corners and the fit in the browser; "
+                   "the frame on the screen when you press Done is used")
     f.add_argument("-o", "--output", default="floor.yaml", help="floor pose YAML to write (default floor.yaml)")
     _add_json(f)
 
@@ -57,6 +60,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c.add_argument("--calibration", metavar="CAMERA_YAML", help="intrinsics (needed with --at)")
     c.add_argument("--floor", metavar="FLOOR_YAML", help="floor pose (needed with --at)")
     c.add_argument("-o", "--output", help="marker file to write (default: overwrite --markers)")
+    c.add_argument("--view", metavar="[HOST:]PORT", help="with --camera: pick the colours in the browser (click each patch "
+                   "or drag a box; the mask is shown live; Save writes the marker file)")
     _add_json(c)
 
     from host.cli import calibrate_motor
@@ -101,14 +106,40 @@ def _intrinsics(args: argparse.Namespace) -> int:
     from host.cli import CliError
 
     board = BoardSpec.parse(args.board, args.square)
+    if args.view and not args.camera:
+        raise CliError("--view shows a live camera: give --camera SPEC too")
     if args.camera:
         from host.vision.sources import open_camera
 
         cam = open_camera(args.camera)
+        page = None
         try:
-            views = collect_views(cam, board, args.views)
+            if args.view:
+                from calibration.calib_view import IntrinsicsPreview
+
+                preview = IntrinsicsPreview(views_wanted=args.views)
+                page = _start_page(preview, args.view)
+
+                def on_view(corners, views):  # noqa: ANN001
+                    rms = calibrate(views, board).rms_px if len(views) >= 3 else None
+                    with page._lock:
+                        preview.add_view(corners, rms, views[-1][1].shape[:2])
+
+                views = collect_views(cam, board, args.views, on_frame=page.put_frame, on_view=on_view,
+                                      stop=page.quit.is_set)
+                preview.done = True
+                print(f"{len(views)} views collected: press Done on the page to calibrate and write {args.output}", flush=True)
+                try:
+                    while not page.quit.wait(0.2):
+                        pass
+                except KeyboardInterrupt:
+                    pass
+            else:
+                views = collect_views(cam, board, args.views)
         finally:
             cam.close()
+            if page is not None:
+                page.close()
         if args.save_views:
             d = Path(args.save_views)
             d.mkdir(parents=True, exist_ok=True)
@@ -166,7 +197,19 @@ def _floor(args: argparse.Namespace) -> int:
             raise CliError("give IMAGE (or --camera SPEC) --board COLSxROWS --square METRES, or --points CSV")
         board = BoardSpec.parse(args.board, args.square)
         origin = _pair(args.origin, "--origin")
-        if args.camera:
+        if args.view and not args.camera:
+            raise CliError("--view shows a live camera: give --camera SPEC too")
+        if args.camera and args.view:
+            from calibration.calib_view import FloorPreview
+
+            fit = lambda img: floor_from_board(intr, img, board, origin, args.board_thickness, "camera")  # noqa: E731
+            image = _serve_until_done(FloorPreview(fit), args.camera, args.view, lock=False)
+            if args.save_frame:
+                import cv2
+
+                cv2.imwrite(args.save_frame, image)
+            name = f"camera {args.camera}"
+        elif args.camera:
             image, notes = _grab(args.camera, args.save_frame, lock=False)
             for n in notes:
                 print(n)
@@ -213,6 +256,50 @@ def _grab(spec: str, save: str | None, lock: bool):
     return frame.image, notes
 
 
+def _start_page(tool, bind: str):  # noqa: ANN001, ANN202
+    """Serve a calibration tool's page on [HOST:]PORT; prints the address."""
+    from calibration.calib_view import CalibrationPage
+    from host.cli import CliError
+    from host.view.server import is_loopback, parse_bind
+
+    try:
+        host, port = parse_bind(bind)
+    except ValueError as exc:
+        raise CliError(f"--view {exc}") from None
+    page = CalibrationPage(tool, host, port)
+    try:
+        url = page.start()
+    except OSError as exc:
+        raise CliError(f"--view {bind}: cannot listen there ({exc.strerror or exc}): choose another port, or 0 for a free one") from None
+    if not is_loopback(host):
+        print(f"warning: the calibration page at {url} has no authentication and is reachable from the network")
+    print(f"calibration page at {url} (open it in a browser; Ctrl-C or the page's button ends)", flush=True)
+    return page
+
+
+def _serve_until_done(tool, camera_spec: str, bind: str, lock: bool):  # noqa: ANN001, ANN202
+    """Show the camera with the tool's page until the user is done; returns the last frame."""
+    from host.cli import CliError
+    from host.vision.sources import CameraSourceConfig, open_camera
+
+    cam = open_camera(camera_spec, CameraSourceConfig(lock_exposure=lock, lock_white_balance=lock))
+    page = _start_page(tool, bind)
+    try:
+        page.follow(cam)
+        try:
+            while not page.quit.wait(0.2):
+                pass
+        except KeyboardInterrupt:
+            pass
+        image = page.latest()
+    finally:
+        page.close()
+        cam.close()
+    if image is None:
+        raise CliError(f"no frame from camera '{camera_spec}'")
+    return image
+
+
 def _colour(args: argparse.Namespace) -> int:
 
     from calibration.colour import Region, learn_bounds, patch_mask_at
@@ -222,6 +309,26 @@ def _colour(args: argparse.Namespace) -> int:
 
     markers = MarkerSet.load(Path(args.markers))
     robot = markers.by_name(args.robot) if args.robot else markers.robots[0]
+    if args.view:
+        if not args.camera:
+            raise CliError("--view shows a live camera: give --camera SPEC too")
+        from calibration.calib_view import ColourPicker
+
+        out = Path(args.output or args.markers)
+        picker = ColourPicker(markers, robot, out)
+        image = _serve_until_done(picker, args.camera, args.view, lock=True)
+        if args.save_frame:
+            import cv2
+
+            cv2.imwrite(args.save_frame, image)
+        summary: dict = {"robot": robot.name, "output": str(out), "saved": picker.saved is not None}
+        lines = []
+        for name, res in picker.results.items():
+            summary[name] = res.summary()
+            lines.append(f"{name}: HSV {list(res.bounds.low)}..{list(res.bounds.high)}")
+        lines.append(f"wrote {out}" if picker.saved else "nothing saved (press Save on the page to write the marker file)")
+        _emit(args, summary, lines)
+        return 0
     if args.camera:
         image, notes = _grab(args.camera, args.save_frame, lock=True)
     elif args.image:
