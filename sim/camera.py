@@ -20,6 +20,16 @@ marker is rendered, noised with fresh noise and JPEG-compressed on the 8×8 bloc
 and pasted into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
 so a frame's pixels do not depend on which other frames were read.
 
+A real webcam's faults (:class:`WebcamFaults`, scenario keys ``sim.webcam``; each off by
+default, ``bench_realistic`` turns on all): auto-exposure hunting and white-balance drift
+(per-frame channel gains), mains flicker integrated over the exposure time (a 10 ms
+exposure under 50 Hz light sees none; 16 ms sees ±20 % of the light's modulation),
+motion blur from the exposure time (``exposure_s``), the calibration's lens distortion
+(``distortion``: rendered through it, and the tracker is given the same calibration),
+dropped and duplicated frames (the driver repeating the last buffer with a new
+timestamp), same-colour clutter scattered on the table, and rolling-shutter timing (a row
+is exposed ``row / height × rolling_shutter_s`` after the timestamp).
+
 Ground truth in ``Frame.truth``: ``poses`` (name → Pose2D of the reference point C),
 ``marker_pose`` (name → Pose2D of the patch midpoint), ``patch_px`` (name → {"front": (u, v),
 "rear": (u, v)}: the projections of the disc centres), ``marker_px`` (name → (u, v) of
@@ -75,6 +85,86 @@ class Lighting:
 
 
 @dataclass(frozen=True)
+class WebcamFaults:
+    """What a real webcam does to the picture; every field off (0 / None) by default."""
+
+    auto_exposure: float = 0.0  # gain hunting amplitude (0.2: ±20 %)
+    auto_exposure_period_s: float = 5.0
+    white_balance: float = 0.0  # per-channel gain drift amplitude (channels out of phase)
+    white_balance_period_s: float = 13.0
+    flicker: float = 0.0  # modulation depth of the light at twice the mains frequency
+    mains_hz: float = 50.0
+    duplicate_probability: float = 0.0  # a frame repeats the previous one's pixels, new timestamp
+    rolling_shutter_s: float = 0.0  # readout time from the top row to the bottom row
+    clutter: int = 0  # same-colour look-alikes scattered over the table
+    clutter_seed: int = 0
+    distortion: tuple[float, ...] | None = None  # the lens's (k1, k2, p1, p2, k3), e.g. a calibration's
+
+    @property
+    def any_gain(self) -> bool:
+        return self.auto_exposure > 0 or self.white_balance > 0 or self.flicker > 0
+
+    def channel_gains(self, t_s: float, exposure_s: float) -> tuple[float, float, float]:
+        """B, G, R gains of the frame exposed around ``t_s``."""
+        g = 1.0 + self.auto_exposure * math.sin(2 * math.pi * t_s / self.auto_exposure_period_s)
+        if self.flicker > 0:
+            # light 1 + F cos(w t), w = 2 pi 2 f_mains, averaged over the exposure
+            w = 2 * math.pi * 2 * self.mains_hz
+            x = 0.5 * w * exposure_s
+            sinc = math.sin(x) / x if x > 1e-9 else 1.0
+            g *= 1.0 + self.flicker * sinc * math.cos(w * t_s)
+        ph = 2 * math.pi * t_s / self.white_balance_period_s
+        wb = [1.0 + self.white_balance * math.sin(ph + off) for off in (0.0, 2.1, 4.2)]
+        return (g * wb[0], g * wb[1], g * wb[2])
+
+
+WEBCAM_KEYS = tuple(WebcamFaults.__dataclass_fields__)
+
+
+def webcam_faults(data: Mapping[str, Any] | None, where: str = "sim.webcam") -> WebcamFaults:
+    """:class:`WebcamFaults` from a scenario's ``sim.webcam`` mapping (unknown keys named)."""
+    if not data:
+        return WebcamFaults()
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where} must be a mapping of fault keys ({', '.join(WEBCAM_KEYS)})")
+    unknown = sorted(set(data) - set(WEBCAM_KEYS) - {"exposure_s", "drop_probability"})
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(WEBCAM_KEYS)}, exposure_s, drop_probability")
+    kw: dict[str, Any] = {}
+    for k, v in data.items():
+        if k in ("exposure_s", "drop_probability"):
+            continue
+        if k == "distortion":
+            kw[k] = None if v is None else tuple(float(x) for x in v)
+        elif k in ("clutter", "clutter_seed"):
+            kw[k] = int(v)
+        else:
+            kw[k] = float(v)
+    return WebcamFaults(**kw)
+
+
+def _clutter(markers: MarkerSet, table_m: tuple[float, float], n: int, seed: int) -> tuple[Distractor, ...]:
+    """``n`` look-alikes of the patch colours on the table: discs of the patch size (slightly
+    other shades), discs twice that, and strips."""
+    rng = np.random.default_rng([seed, 0xC1A7])
+    patches = [p for r in markers.robots for p in r.patches]
+    out = []
+    for i in range(n):
+        p = patches[i % len(patches)]
+        x = float(rng.uniform(-0.45, 0.45) * table_m[0])
+        y = float(rng.uniform(-0.45, 0.45) * table_m[1])
+        shade = tuple(int(np.clip(c * rng.uniform(0.85, 1.1), 0, 255)) for c in p.bgr)
+        kind = i % 3
+        if kind == 0:
+            out.append(Distractor("disc", x, y, (p.radius_m,), shade))
+        elif kind == 1:
+            out.append(Distractor("disc", x, y, (2.0 * p.radius_m,), p.bgr))
+        else:
+            out.append(Distractor("rect", x, y, (0.12, 0.012), shade, float(rng.uniform(0, math.pi))))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class SoftwareCameraConfig:
     camera: CameraModel
     markers: MarkerSet
@@ -92,6 +182,7 @@ class SoftwareCameraConfig:
     floor_bgr: tuple[int, int, int] = (70, 70, 75)
     background_pool: int = 6  # independently noised background copies
     motion_samples: int = 3  # sub-exposure samples for motion blur
+    webcam: WebcamFaults = field(default_factory=WebcamFaults)
 
     def with_(self, **changes: Any) -> "SoftwareCameraConfig":
         from dataclasses import replace
@@ -137,7 +228,28 @@ def load_software_camera_config(path: Path | None = None, **overrides: Any) -> S
     except (KeyError, TypeError) as exc:
         raise CalibrationFileError(f"software camera config '{path}' is malformed (missing or bad {exc})") from None
     cfg = SoftwareCameraConfig(camera=model, markers=markers, lighting=light, distractors=distractors, **simple)
-    return cfg.with_(**overrides) if overrides else cfg
+    cfg = cfg.with_(**overrides) if overrides else cfg
+    return with_webcam_faults(cfg, cfg.webcam)
+
+
+def with_webcam_faults(cfg: SoftwareCameraConfig, faults: WebcamFaults,
+                       exposure_s: float | None = None, drop_probability: float | None = None) -> SoftwareCameraConfig:
+    """The config with a webcam's faults: the lens's distortion in the camera model (the
+    tracker is given the same model), the clutter added to the distractors."""
+    changes: dict[str, Any] = {"webcam": faults}
+    if exposure_s is not None:
+        changes["exposure_s"] = float(exposure_s)
+        changes["motion_samples"] = max(cfg.motion_samples, 5)
+    if drop_probability is not None:
+        changes["drop_probability"] = float(drop_probability)
+    if faults.distortion is not None:
+        from dataclasses import replace
+
+        intr = replace(cfg.camera.intrinsics, distortion=np.asarray(faults.distortion, float))
+        changes["camera"] = CameraModel(intr, cfg.camera.floor)
+    if faults.clutter > 0 and cfg.webcam.clutter == 0:
+        changes["distractors"] = cfg.distractors + _clutter(cfg.markers, cfg.table_size_m, faults.clutter, faults.clutter_seed)
+    return cfg.with_(**changes)
 
 
 # --------------------------------------------------------------------------- renderer
@@ -381,9 +493,15 @@ class MarkerRenderer:
             "marker_px": {},
             "visible": {},
         }
+        rs = cfg.webcam.rolling_shutter_s
         for name, pose in marker_poses.items():
             robot = cfg.markers.by_name(name)
             vel = (velocities or {}).get(name)
+            if rs > 0 and vel is not None:
+                # rolling shutter: the marker's rows are exposed later than the timestamp
+                _u, v_px = self.marker_points_px(robot, pose)["centre"]
+                dt = rs * min(max(v_px / self.height_px, 0.0), 1.0)
+                pose = Pose2D(pose.x_m + vel[0] * dt, pose.y_m + vel[1] * dt, pose.theta_rad + vel[2] * dt)
             if vel is not None and cfg.exposure_s > 0 and cfg.motion_samples > 1 and any(vel):
                 n = cfg.motion_samples
                 ts = [(k / (n - 1) - 0.5) * cfg.exposure_s for k in range(n)]
@@ -404,6 +522,12 @@ class MarkerRenderer:
             patch = self._clean_bg[v0:v1, u0:u1].copy()
             self._paint_robot_roi(patch, roi, robot, poses)
             img[v0:v1, u0:u1] = self._finish(patch, rng)
+        if cfg.webcam.any_gain:
+            gains = cfg.webcam.channel_gains(capture_time_s, cfg.exposure_s)
+            truth["channel_gains"] = gains
+            levels = np.arange(256, dtype=np.float32)
+            lut = np.clip(np.stack([levels * g for g in gains], axis=-1) + 0.5, 0, 255).astype(np.uint8)
+            img = cv2.LUT(img, lut.reshape(1, 256, 3))
         return Frame(image=img, capture_time_s=capture_time_s, index=index, truth=truth)
 
     def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
@@ -429,6 +553,8 @@ class _Pending:
     poses: dict[str, Pose2D]  # reference point C (the truth the loop compares against)
     marker_poses: dict[str, Pose2D]  # patch midpoints (what is painted)
     velocities: dict[str, tuple[float, float, float]]
+    render_index: int | None = None  # a duplicated frame repeats this frame's pixels
+    render_time_s: float | None = None
 
 
 class SoftwareCamera:
@@ -462,6 +588,8 @@ class SoftwareCamera:
         self.frames_captured = 0
         self.frames_dropped = 0  # lost in the "camera" (drop_probability)
         self.frames_skipped = 0  # captured but superseded before the reader asked
+        self.frames_duplicated = 0  # repeated the previous frame's pixels (webcam fault)
+        self._last_captured: _Pending | None = None
         self._closed = False
         clock.on_advance(self._on_advance)
 
@@ -493,7 +621,18 @@ class SoftwareCamera:
             if self.config.drop_probability > 0 and rng.random() < self.config.drop_probability:
                 self.frames_dropped += 1
                 continue
-            self._pending.append(_Pending(k, t, truth, marker_poses, vels))
+            p = self.config.webcam.duplicate_probability
+            prev = self._last_captured
+            if p > 0 and prev is not None and rng.random() < p:
+                # the driver hands out the last buffer again, stamped now
+                self.frames_duplicated += 1
+                item = _Pending(k, t, truth, prev.marker_poses, prev.velocities,
+                                prev.render_index if prev.render_index is not None else prev.index,
+                                prev.render_time_s if prev.render_time_s is not None else prev.capture_time_s)
+            else:
+                item = _Pending(k, t, truth, marker_poses, vels)
+            self._last_captured = item
+            self._pending.append(item)
             # Keep the queue short: only frames not yet readable plus the newest readable one matter.
             if len(self._pending) > 64:
                 self._pending = self._pending[-64:]
@@ -510,15 +649,17 @@ class SoftwareCamera:
         self._pending = [p for p in self._pending if p.index > newest.index]
         self._last_returned = newest.index
         frame = self.renderer.render(
-            newest.capture_time_s,
+            newest.capture_time_s if newest.render_time_s is None else newest.render_time_s,
             newest.marker_poses,
-            newest.index,
+            newest.index if newest.render_index is None else newest.render_index,
             newest.velocities,
             reference_poses=newest.poses,
         )
+        if newest.render_index is not None:
+            frame.truth["duplicate_of"] = newest.render_index
         return Frame(
             image=frame.image,
-            capture_time_s=frame.capture_time_s,
+            capture_time_s=newest.capture_time_s,
             index=frame.index,
             arrival_time_s=newest.capture_time_s + self.config.latency_s,
             truth=frame.truth,

@@ -179,11 +179,20 @@ def _at_time(clock, t_s: float, action: Callable[[], None]) -> None:
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
                          clock, world, seed: int, faults, host_actuator: Actuator) -> None:
     from host.vision.localiser import Localiser
-    from sim.camera import SoftwareCamera, load_software_camera_config
+    from sim.camera import SoftwareCamera, load_software_camera_config, webcam_faults, with_webcam_faults
     from sim.faults import FaultyCamera
 
     cam_path = scenario.sim.get("camera")
     cam_cfg = load_software_camera_config(Path(cam_path) if cam_path else None)
+    webcam = scenario.sim.get("webcam")  # a real webcam's faults (sim/camera.py WebcamFaults)
+    if webcam:
+        from host.cli import CliError
+
+        try:
+            cam_cfg = with_webcam_faults(cam_cfg, webcam_faults(webcam), webcam.get("exposure_s"),
+                                         webcam.get("drop_probability"))
+        except (TypeError, ValueError) as exc:
+            raise CliError(f"scenario '{scenario.name}': {exc}") from None
     robot = cam_cfg.markers.robots[0].name
     camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed)
     if faults:
@@ -197,7 +206,8 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
                                 "noise_sigma_dn": cam_cfg.noise_sigma_dn, "jpeg_quality": cam_cfg.jpeg_quality,
                                 "drop_probability": cam_cfg.drop_probability,
-                                "distractors": len(cam_cfg.distractors)}
+                                "distractors": len(cam_cfg.distractors),
+                                "webcam_faults": sorted(k for k in (webcam or {}))}
     ends.closers.append(camera.close)
 
 
