@@ -44,6 +44,54 @@ class PaperDisturbance:
         return (f, f, 0.0)
 
 
+# RK4 on ν̇ = −λ ν is accurate to 0.05 % per step at hλ = 0.5 (and unstable beyond 2.8)
+STIFFNESS_STEP = 0.5
+
+
+def stable_step_s(profile: RobotProfile) -> float:
+    """The longest RK4 step that resolves the drive's fastest mode, h λ_max ≤ 0.5.
+
+    Near standstill the smoothed Coulomb term is a viscous one of slope 20 c (plus the viscous
+    friction and, for a DC motor, the back-EMF damping η k_e²/R), per wheel. In ν that gives
+    λ_v = 2 slope / (r² m) and λ_ω = 2 slope L² / (r² (I − m d²)). A longer step than this
+    leaves ω at a false equilibrium (RK4's amplification factor reaches −1) instead of at rest.
+    """
+    g, f = profile.geometry, profile.friction
+    slope = f.viscous_nm_s_per_rad + 20.0 * f.coulomb_nm
+    m = profile.actuator.motor if profile.actuator.kind == "dc_motor" else None
+    if m is not None:
+        slope += m.gear_efficiency * m.back_emf_v_s_per_rad ** 2 / m.resistance_ohm
+    r2 = g.wheel_radius_m ** 2
+    lam = max(2 * slope / (r2 * g.mass_kg),
+              2 * slope * g.half_track_m ** 2 / (r2 * (g.inertia_kg_m2 - g.mass_kg * g.com_offset_m ** 2)))
+    return STIFFNESS_STEP / lam if lam > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class ShapedDisturbance:
+    """A test disturbance on x and y (and a moment), for robustness sweeps: ``square`` (±A,
+    period 2π/rate), ``step`` (A from ``start_s`` on) or ``pulse`` (A for ``width_s`` every 2π/rate)."""
+
+    kind: str
+    amplitude_n: float = 6.0
+    rate_rad_s: float = 1.0
+    start_s: float = 0.0
+    width_s: float = 0.2
+    moment_nm: float = 0.0
+
+    def __call__(self, t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+        a, period = self.amplitude_n, 2 * math.pi / self.rate_rad_s
+        if t_s < self.start_s:
+            return (0.0, 0.0, 0.0)
+        if self.kind == "square":
+            f = a if math.sin(self.rate_rad_s * t_s) >= 0 else -a
+        elif self.kind == "step":
+            f = a
+        else:  # pulse
+            f = a if (t_s - self.start_s) % period < self.width_s else 0.0
+        return (f, f, self.moment_nm * (f / a if a else 1.0))
+
+
 class Plant:
     """Ground truth of the simulated robot."""
 
@@ -69,6 +117,7 @@ class Plant:
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(16, int(history_s / max_step_s) + 2))
         self._history.append((0.0, tuple(float(v) for v in self.q)))
         self._last_torque = (0.0, 0.0)
+        self.stable_step_s = stable_step_s(profile)
 
     # ---------------------------------------------------------------- physics
     # Scalar arithmetic on purpose: these run four times per step, and numpy's per-call
@@ -115,33 +164,45 @@ class Plant:
         r = self._rates(float(q[2]), v, w, *tau, self.disturbance(t_s, q))
         return np.array(r[:3]), np.array(r[3:5]), np.array(tau)
 
+    def rk4_step(self, t_s: float, h: float, x: float, y: float, th: float, v: float, w: float,
+                 duty_r: float, duty_l: float) -> tuple[float, float, float, float, float, tuple[float, float]]:
+        """One classic RK4 step of length ``h`` with the duty held: the new (x, y, θ, v, ω) and
+        the wheel torques at the step's start. The one function every integration goes through."""
+        rates, torque, dist, q = self._rates, self._wheel_torque, self.disturbance, self.q
+        d0, d_mid, d1 = dist(t_s, q), dist(t_s + h / 2, q), dist(t_s + h, q)
+        tau1 = torque(duty_r, duty_l, v, w)
+        constant_torque = self._motor is None  # an ideal torque drive: τ does not depend on speed
+        k1 = rates(th, v, w, *tau1, d0)
+        v2, w2 = v + h / 2 * k1[3], w + h / 2 * k1[4]
+        k2 = rates(th + h / 2 * k1[2], v2, w2, *(tau1 if constant_torque else torque(duty_r, duty_l, v2, w2)), d_mid)
+        v3, w3 = v + h / 2 * k2[3], w + h / 2 * k2[4]
+        k3 = rates(th + h / 2 * k2[2], v3, w3, *(tau1 if constant_torque else torque(duty_r, duty_l, v3, w3)), d_mid)
+        v4, w4 = v + h * k3[3], w + h * k3[4]
+        k4 = rates(th + h * k3[2], v4, w4, *(tau1 if constant_torque else torque(duty_r, duty_l, v4, w4)), d1)
+        return (x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                y + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+                th + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]),
+                v + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]),
+                w + h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]), tau1)
+
     def advance(self, t_to_s: float, duty) -> None:
-        """Integrate to ``t_to_s`` with the duty held (zero-order hold), classic RK4."""
+        """Integrate to ``t_to_s`` with the duty held (zero-order hold): steps of ``max_step_s``,
+        each cut into as many RK4 sub-steps as the friction's stiffness needs (``stable_step_s``)."""
         dr, dl = float(duty[0]), float(duty[1])
         x, y, th = self.q.tolist()
         v, w = self.nu.tolist()
         t = self.t_s
-        rates, torque, dist = self._rates, self._wheel_torque, self.disturbance
-        constant_torque = self._motor is None  # an ideal torque drive: τ does not depend on speed
-        tau = torque(dr, dl, v, w)
+        tau = self._last_torque
+        step, stable = self.max_step_s, self.stable_step_s
         while t < t_to_s - 1e-12:
-            h = min(self.max_step_s, t_to_s - t)
-            d0, d_mid, d1 = dist(t, self.q), dist(t + h / 2, self.q), dist(t + h, self.q)
-            tau1 = tau if constant_torque else torque(dr, dl, v, w)
-            k1 = rates(th, v, w, *tau1, d0)
-            v2, w2 = v + h / 2 * k1[3], w + h / 2 * k1[4]
-            k2 = rates(th + h / 2 * k1[2], v2, w2, *(tau if constant_torque else torque(dr, dl, v2, w2)), d_mid)
-            v3, w3 = v + h / 2 * k2[3], w + h / 2 * k2[4]
-            k3 = rates(th + h / 2 * k2[2], v3, w3, *(tau if constant_torque else torque(dr, dl, v3, w3)), d_mid)
-            v4, w4 = v + h * k3[3], w + h * k3[4]
-            k4 = rates(th + h * k3[2], v4, w4, *(tau if constant_torque else torque(dr, dl, v4, w4)), d1)
-            x += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            y += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            th += h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            v += h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
-            w += h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+            h = min(step, t_to_s - t)
+            n = max(1, math.ceil(h / stable - 1e-9))
+            hs = h / n
+            for i in range(n):
+                x, y, th, v, w, tau_i = self.rk4_step(t + i * hs, hs, x, y, th, v, w, dr, dl)
+                if i == 0:
+                    tau = tau_i
             t += h
-            tau = tau1
             self._history.append((t, (x, y, th)))
         self.t_s = t
         self.q = np.array([x, y, th])

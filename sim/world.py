@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
@@ -10,7 +11,7 @@ import numpy as np
 from host.clock import VirtualClock
 from host.config import ConfigError
 from host.model import RobotProfile
-from sim.plant import Disturbance, PaperDisturbance, Plant, no_disturbance
+from sim.plant import Disturbance, PaperDisturbance, Plant, ShapedDisturbance, no_disturbance
 
 
 class MotorOutput(Protocol):
@@ -18,27 +19,57 @@ class MotorOutput(Protocol):
 
 
 @dataclass(frozen=True)
+class StateNoise:
+    """σ of the white noise on a state-feedback measurement, drawn anew at every control step:
+    on x, y of the point C, on θ, and on C's velocity (ẋ, ẏ) (so ν̂ = J⁻¹(θ)(J ν + n))."""
+
+    position_m: float = 0.0
+    heading_rad: float = 0.0
+    velocity_m_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # q(0) [m, m, rad]
-    disturbance: str = "none"  # "none" | "paper" (section 4: 6 sin t N on x and y)
+    # "none" | "paper" (section 4: 6 sin t N on x and y) | a mapping {kind: sine|square|step|pulse,
+    # amplitude_n, rate_rad_s, start_s, width_s, moment_nm} (sim.plant.ShapedDisturbance)
+    disturbance: Any = "none"
     plant_step_s: float = 1e-3  # RK4 step of the plant
     seed: int = 0
+    state_noise: StateNoise | None = None  # state feedback measured with noise (None: exact)
 
     @staticmethod
     def from_scenario(sim: Mapping[str, Any]) -> "WorldConfig":
-        known = {"start_pose", "disturbance", "plant_step_s", "seed"}
+        known = {"start_pose", "disturbance", "plant_step_s", "seed", "state_noise"}
         kwargs = {k: v for k, v in sim.items() if k in known}
         if "start_pose" in kwargs:
             kwargs["start_pose"] = tuple(float(v) for v in kwargs["start_pose"])
+        if kwargs.get("state_noise") is not None:
+            noise = kwargs["state_noise"]
+            if not isinstance(noise, Mapping) or set(noise) - {"position_m", "heading_rad", "velocity_m_s"}:
+                raise ConfigError("sim.state_noise: a mapping of position_m, heading_rad, velocity_m_s (σ of each)")
+            kwargs["state_noise"] = StateNoise(**{k: float(v) for k, v in noise.items()})
         return WorldConfig(**kwargs)
 
 
-def make_disturbance(name: str) -> Disturbance:
-    if name == "none":
+def make_disturbance(spec: Any) -> Disturbance:
+    if spec == "none":
         return no_disturbance
-    if name == "paper":
+    if spec == "paper":
         return PaperDisturbance()
-    raise ConfigError(f"unknown disturbance '{name}' (choose none or paper)")
+    if isinstance(spec, Mapping):
+        keys = {"kind", "amplitude_n", "rate_rad_s", "start_s", "width_s", "moment_nm"}
+        kind = spec.get("kind")
+        if set(spec) - keys or kind not in ("sine", "square", "step", "pulse"):
+            raise ConfigError(f"sim.disturbance {dict(spec)}: kind is sine, square, step or pulse; "
+                              f"other keys: {', '.join(sorted(keys - {'kind'}))}")
+        nums = {k: float(v) for k, v in spec.items() if k != "kind"}
+        if kind == "sine":
+            if set(nums) - {"amplitude_n", "rate_rad_s"}:
+                raise ConfigError("sim.disturbance: a sine takes amplitude_n and rate_rad_s")
+            return PaperDisturbance(**nums)
+        return ShapedDisturbance(kind, **nums)
+    raise ConfigError(f"unknown disturbance '{spec}' (choose none, paper, or a mapping with a kind)")
 
 
 class SimWorld:
@@ -51,6 +82,7 @@ class SimWorld:
         self.motor_output = motor_output
         self.plant = Plant(profile, np.array(config.start_pose), disturbance=make_disturbance(config.disturbance),
                            max_step_s=config.plant_step_s)
+        self._rng = np.random.default_rng([config.seed, 0x5EED])  # its own stream: the camera's is apart
         clock.on_advance(self._advance)
 
     def _advance(self, t_from: float, t_to: float) -> None:
@@ -58,3 +90,20 @@ class SimWorld:
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.plant.q, self.plant.nu
+
+    def measured_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state as a noisy sensor would report it (``state_noise``; the true state without)."""
+        noise = self.config.state_noise
+        q, nu = self.plant.q, self.plant.nu
+        if noise is None:
+            return q, nu
+        n = self._rng.standard_normal(5)
+        th = float(q[2]) + noise.heading_rad * n[2]
+        d = self.plant.profile.geometry.com_offset_m
+        c, s = math.cos(float(q[2])), math.sin(float(q[2]))
+        v, w = float(nu[0]), float(nu[1])
+        xd = v * c - d * s * w + noise.velocity_m_s * n[3]  # C's velocity, measured
+        yd = v * s + d * c * w + noise.velocity_m_s * n[4]
+        c, s = math.cos(th), math.sin(th)  # ν̂ = J⁻¹(θ̂) ṗ̂
+        return (np.array([float(q[0]) + noise.position_m * n[0], float(q[1]) + noise.position_m * n[1], th]),
+                np.array([c * xd + s * yd, (c * yd - s * xd) / d]))

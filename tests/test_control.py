@@ -92,22 +92,47 @@ def test_tde_estimate_equals_the_true_lumped_term():
     assert np.max(errors) < 0.05 * np.max(scales)
 
 
-def _run(host_cli, controller, duration="8"):
+def _run(host_cli, controller, duration="8", *extra):
     r = host_cli("run", "--sim", "--scenario", "paper", "--feedback", "state", "--controller", controller,
-                 "--duration", duration, "--json", "--log", f"/tmp/pytest-paper-{controller}")
+                 "--duration", duration, "--json", "--log", f"/tmp/pytest-paper-{controller}-{'-'.join(extra)}", *extra)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.slow
-def test_paper_scenario_both_tde_controllers_bounded_and_adaptive_chatters_less(host_cli):
+def test_paper_headline_adaptive_chatters_far_less_at_the_same_steady_error(host_cli):
+    """The paper's claim, measured after settling into the 2 cm band (8 s runs, Table 1, 1 kHz):
+    tde-asmc 1.33 mm steady RMS at 1213 N·m/s, tde-smc K = 7.5 1.34 mm at 35010 N·m/s (docs/controller.md)."""
     asmc = _run(host_cli, "tde-asmc")
     smc = _run(host_cli, "tde-smc")
     for s in (asmc, smc):
-        assert s["max_position_error_m"] < 0.01  # bounded after the transient (1 m initial error)
-        assert s["k_hat_max"] <= 7.5 + 1e-9
-    assert asmc["chattering_nm_per_s"] < 0.5 * smc["chattering_nm_per_s"]
-    assert asmc["rms_position_error_m"] <= smc["rms_position_error_m"]
+        assert s["settled"] and s["settling_time_s"] < 1.0  # 1 m start error, into 2 cm within a second
+        assert s["rms_steady_m"] == pytest.approx(1.33e-3, rel=0.15)
+    assert asmc["chattering_steady_nm_per_s"] < 0.1 * smc["chattering_steady_nm_per_s"]
+    # the adaptive gain rose to reach (outside the band) and fell back once inside it
+    assert asmc["k_hat_max"] > 5.0 and asmc["k_hat_mean_steady"] < 0.5
+
+
+@pytest.mark.slow
+def test_paper_gains_break_at_a_20_ms_period(host_cli):
+    """Where the paper's law broke (issue 10): from q(0) = [1, 0, 0] at 50 Hz it saturates for good."""
+    s = _run(host_cli, "tde-asmc", "10", "--period", "0.02")
+    assert not s["settled"] and s["rms_position_error_m"] > 0.5 and s["saturated_fraction"] > 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("extra", [("--gains", "paper-robust", "--period", "0.02"),
+                                   ("--scenario", "paper-noise")])
+def test_the_robust_gains_hold_at_20_ms_and_under_state_noise(host_cli, extra):
+    """The goals of issue 10 item 5 (steady RMS <= 10 mm at 20 ms, <= 3 mm under 1 mm / 1 cm/s noise;
+    saturated <= 20 % after settling; K̂ off its ceiling). Measured: 1.12 mm, 0 %, K̂ mean 0.14 of
+    ceiling 0.375 (20 ms); 1.13 mm, 0.6 %, K̂ mean 0.09 of 7.5 (noise)."""
+    s = _run(host_cli, "tde-asmc", "10", *extra)
+    assert s["settled"] and s["settling_time_s"] < 2.5  # the 2 s join, then inside 2 cm
+    assert s["rms_steady_m"] < 2.5e-3
+    assert s["saturated_steady_fraction"] < 0.05
+    ceiling = 0.5 * 0.015 / s["period_s"]
+    assert s["k_hat_mean_steady"] < 0.5 * ceiling
 
 
 @pytest.mark.slow
@@ -118,6 +143,8 @@ def test_literal_law_cannot_follow_the_infeasible_paper_heading(host_cli):
     assert lit["rms_position_error_m"] > 10 * asmc["rms_position_error_m"]
 
 
-def test_kinematic_law_makes_the_point_error_decay(host_cli):
+def test_kinematic_law_with_its_tuned_speed_loop_settles_on_the_paper_circle(host_cli):
+    """The baseline with the PI speed loop of the tuning rule (measured: 1.0 mm steady RMS in 6 s;
+    with the old fixed 0.5 N·m·s/rad proportional loop it lagged by 42 mm)."""
     s = _run(host_cli, "kinematic", duration="6")
-    assert s["max_position_error_m"] < 0.2
+    assert s["settled"] and s["rms_steady_m"] < 3e-3

@@ -21,6 +21,7 @@ from typing import Sequence
 SUBCOMMANDS: dict[str, str] = {
     "run": "run",
     "report": "report",
+    "sweep": "sweep",
     "track": "track",
     "calibrate": "calibrate",
     "bench": "bench",

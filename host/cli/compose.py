@@ -88,7 +88,7 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
     described: dict[str, Any] = {"world": world_cfg, "link": described_link,
                                  "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}
     ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
-                    StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), link,
+                    StateFeedbackEstimator(world.measured_state, profile.geometry.com_offset_m), link,
                     truth_fn=world.plant.pose_at, rearm=rearm, described=described, world=world,
                     closers=closers)
     if feedback == "vision":

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from host.config import ConfigError, from_mapping, load_yaml, resolve
 from host.control.base import ControlInput, ControlOutput, Controller
+from host.control.joining import JoiningController
 from host.control.kinematic import KinematicController, KinematicGains
 from host.control.tde import LiteralController, TdeGains, TdeOutputController
 from host.model import RobotGeometry
@@ -20,6 +21,7 @@ class GainSet:
     tde: TdeGains
     kinematic: KinematicGains = KinematicGains()
     source: str = ""
+    join_s: float = 0.0  # > 0: every controller's reference joins the path from the robot (host.control.joining)
 
 
 def load_gains(name_or_path: str) -> GainSet:
@@ -29,6 +31,11 @@ def load_gains(name_or_path: str) -> GainSet:
 
 def make_controller(name: str, geometry: RobotGeometry, gains: GainSet, period_s: float) -> Controller:
     """The controller called ``name`` (one of :data:`CONTROLLERS`)."""
+    inner = _make(name, geometry, gains, period_s)
+    return JoiningController(inner, gains.join_s) if gains.join_s > 0 else inner
+
+
+def _make(name: str, geometry: RobotGeometry, gains: GainSet, period_s: float) -> Controller:
     if name == "tde-asmc":
         return TdeOutputController(geometry, gains.tde, period_s, adaptive=True)
     if name == "tde-smc":

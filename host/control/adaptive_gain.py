@@ -46,14 +46,15 @@ class AdaptiveSwitchingGain:
         """dk̂/dt of eq. (16)."""
         return np.array(self._rates([float(v) for v in sliding_variable]))
 
-    def _rates(self, s: list[float]) -> list[float]:
-        if max(abs(v) for v in s) >= self.config.band:  # γ = +1: grow as a (b + |s|)
+    def _rates(self, s: list[float], band: float | None = None) -> list[float]:
+        if max(abs(v) for v in s) >= (self.config.band if band is None else band):  # γ = +1: grow as a (b + |s|)
             return [a * (b + abs(v)) for a, b, v in zip(self._a, self._b, s)]
         return [-a / (b + abs(v)) for a, b, v in zip(self._a, self._b, s)]  # γ = −1: fall as a/(b + |s|)
 
-    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False) -> list[float]:
-        """Advance the gain by one period (explicit Euler) and return it."""
-        rates = self._rates([float(v) for v in sliding_variable])
+    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False,
+               band: float | None = None) -> list[float]:
+        """Advance the gain by one period (explicit Euler) and return it; ``band`` replaces δ."""
+        rates = self._rates([float(v) for v in sliding_variable], band)
         if hold_growth:
             rates = [min(r, 0.0) for r in rates]
         lo, hi = self.config.gain_min, self.config.gain_max

@@ -22,6 +22,10 @@ class KinematicGains:
     k_position: tuple[float, ...] = (2.0, 2.0)  # K [1/s] on the x, y errors
     max_speed_m_s: float = 0.5  # |v| limit
     max_yaw_rate_rad_s: float = 4.0  # |ω| limit
+    # > 0: the law runs its own PI wheel-speed loop and asks for torque, τ = K_s e_ω + K_I ∫e_ω
+    # (tuned like the other controllers, docs/controller.md); 0: it asks for wheel speeds
+    speed_loop_gain_nm_s: float = 0.0
+    speed_loop_integral_nm_per_rad: float = 0.0
 
 
 class KinematicController:
@@ -32,6 +36,10 @@ class KinematicController:
             raise ValueError("the kinematic law controls a point ahead of the axle (d ≠ 0)")
         self.geometry = geometry
         self.gains = gains
+        self._speed_integral = [0.0, 0.0]  # ∫(ω_cmd − ω̂) per wheel [rad]
+        self._saturated = False
+        self._period_s = 0.0
+        self._t_prev: float | None = None
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
@@ -40,7 +48,19 @@ class KinematicController:
         nu = np.linalg.solve(point_jacobian(float(x.q[2]), self.geometry.com_offset_m), p_dot_cmd)
         nu = np.array([np.clip(nu[0], -self.gains.max_speed_m_s, self.gains.max_speed_m_s),
                        np.clip(nu[1], -self.gains.max_yaw_rate_rad_s, self.gains.max_yaw_rate_rad_s)])
-        return ControlOutput(None, wheel_speeds(nu, self.geometry), np.zeros(2), np.zeros(2))
+        w_cmd = wheel_speeds(nu, self.geometry)
+        g = self.gains
+        if g.speed_loop_gain_nm_s <= 0:
+            return ControlOutput(None, w_cmd, np.zeros(2), np.zeros(2))
+        w_hat = wheel_speeds(x.nu, self.geometry)
+        dt = 0.0 if self._t_prev is None else x.t_s - self._t_prev
+        self._t_prev = x.t_s
+        err = [float(w_cmd[0] - w_hat[0]), float(w_cmd[1] - w_hat[1])]
+        if not self._saturated:  # conditional integration: no wind-up against the limit
+            self._speed_integral = [i + e * dt for i, e in zip(self._speed_integral, err)]
+        torque = np.array([g.speed_loop_gain_nm_s * e + g.speed_loop_integral_nm_per_rad * i
+                           for e, i in zip(err, self._speed_integral)])
+        return ControlOutput(torque, None, np.zeros(2), np.zeros(2))
 
     def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
-        pass
+        self._saturated = saturated

@@ -51,6 +51,9 @@ class TdeGains:
     boundary_layer: float = 0.0  # φ > 0 replaces sgn(s) by sat(s/φ); 0 = the paper's sgn
     integral_limit: float = 1.0  # |∫e| clamp [m·s]
     reaching_rate_per_s: float = 0.0  # Λ: proportional reaching term (0 = the paper's law)
+    noise_band_factor: float = 0.0  # κ > 0: the band is max(δ, κ σ̂_s), σ̂_s the measured noise of s (0 = the paper's δ)
+    noise_window_s: float = 0.5  # time constant of the σ̂_s estimate
+    tde_filter_s: float = 0.0  # τ_f > 0: ĥ of eq. (11) through a first-order low-pass (0 = the paper's raw ĥ)
 
     def ceiling(self, period_s: float) -> float:
         return self.gain_max if self.gain_max is not None else 0.5 * self.band / period_s
@@ -66,7 +69,7 @@ class ConstantSwitchingGain:
     def gain(self) -> np.ndarray:
         return np.array(self._k)
 
-    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False) -> list[float]:
+    def update(self, sliding_variable, dt_s: float, hold_growth: bool = False, band: float | None = None) -> list[float]:
         return self._k
 
 
@@ -93,6 +96,14 @@ class TdeSlidingLaw:
             self.gain = ConstantSwitchingGain(pick(gains.switching_gain))
         self.error_integral = [0.0] * len(axes)
         self.saturated = False
+        self.band = gains.band
+        self.noise_band_factor = gains.noise_band_factor
+        # σ̂_s² as an exponential average of (Δs)²/2: white noise of σ on s gives E[(Δs)²] = 2σ²,
+        # while the smooth part of s changes by O(T_s) per step and adds next to nothing
+        self._noise_alpha = min(1.0, period_s / max(gains.noise_window_s, period_s))
+        self._noise_var = 0.0
+        self._s_prev: list[float] | None = None
+        self.effective_band = gains.band
 
     def switching(self, s: list[float]) -> list[float]:
         if self.boundary_layer > 0:
@@ -107,7 +118,15 @@ class TdeSlidingLaw:
             self.error_integral = [min(max(i + x * T, -lim), lim) for i, x in zip(self.error_integral, e)]
         # s = ė + K_D e + K_P ∫e                                                   eq. (8)
         s = [ed + kd * x + kp * i for ed, x, kd, kp, i in zip(e_dot, e, self.k_d, self.k_p, self.error_integral)]
-        k_hat = list(self.gain.update(s, self.period_s, hold_growth=self.saturated))  # eq. (16)
+        band = self.band
+        if self.noise_band_factor > 0:
+            if self._s_prev is not None:
+                jump = max(abs(a - b) for a, b in zip(s, self._s_prev))
+                self._noise_var += self._noise_alpha * (0.5 * jump * jump - self._noise_var)
+            self._s_prev = s
+            band = max(band, self.noise_band_factor * math.sqrt(self._noise_var))
+        self.effective_band = band
+        k_hat = list(self.gain.update(s, self.period_s, hold_growth=self.saturated, band=band))  # eq. (16)
         lam = self.reaching_rate
         # a = ÿ_d + K_D ė + K_P e + K̂ sgn(s) + Λ s − ĥ                           eq. (15) / M̄
         a = [ar + kd * ed + kp * x + k * sw + lam * si - h
@@ -134,6 +153,8 @@ class TdeOutputController:
         self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
         self._model_accel_prev = [0.0, 0.0]  # Ḡ(t−L) u(t−L): the nominal model's ÿ
         self.tde_estimate = np.zeros(2)  # ĥ of the last step (for tests and logs)
+        self._h_alpha = period_s / (gains.tde_filter_s + period_s) if gains.tde_filter_s > 0 else 1.0
+        self._h_filtered = [0.0, 0.0]
         self._theta = 0.0
 
     def step(self, x: ControlInput) -> ControlOutput:
@@ -145,6 +166,9 @@ class TdeOutputController:
         self._theta = theta
         e, e_dot = [rx - px, ry - py], [rvx - vx, rvy - vy]
         h_hat = [ax - self._model_accel_prev[0], ay - self._model_accel_prev[1]]  # eq. (11)
+        if self._h_alpha < 1.0:  # low-passed ĥ: the measured ÿ is a difference of noisy velocities
+            hf, k = self._h_filtered, self._h_alpha
+            h_hat = self._h_filtered = [hf[0] + k * (h_hat[0] - hf[0]), hf[1] + k * (h_hat[1] - hf[1])]
         self.tde_estimate = np.array(h_hat)
         a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2.tolist(), h_hat)
         # u = Ḡ⁻¹ a = M̄_ν J(θ)⁻¹ a, with J⁻¹ a = [c a₀ + s a₁, (c a₁ − s a₀)/d]

@@ -15,6 +15,8 @@ tde:
   integral_limit: 1.0
   reaching_rate_per_s: 10
 kinematic:
-  k_position: [5.0, 5.0]     # the best-tuned: 10 is unstable through the speed loop (docs/controller.md)
+  k_position: [10.0, 10.0]
   max_speed_m_s: 3.0
   max_yaw_rate_rad_s: 6.0
+  speed_loop_gain_nm_s: 5.0             # PI speed loop, tuned by the rule of docs/controller.md
+  speed_loop_integral_nm_per_rad: 200.0

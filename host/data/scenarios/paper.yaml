@@ -5,8 +5,9 @@ gains: paper
 controller: tde-asmc
 feedback: state
 control_period_s: 0.001
-duration_s: 20.0
-settle_s: 5.0
+duration_s: 80.0          # >= 5 slow time constants of the sliding surface (K_D/K_P = 12.5 s)
+settle_s: 62.5            # the *_after_settle figures: after 5 of them (docs/controller.md)
+settling_band_m: 0.02     # settling_time_s and the transient/steady split
 trajectory:
   kind: paper_circle
   radius_m: 2.0
