@@ -88,22 +88,22 @@ class SimWorld:
     def _advance(self, t_from: float, t_to: float) -> None:
         self.plant.advance(t_to, self.motor_output.motor_duty())
 
-    def true_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.plant.q, self.plant.nu
+    def true_state(self) -> tuple[float, float, float, float, float]:
+        """(x, y, θ, v, ω) now: the state feedback's source."""
+        return self.plant.state()
 
-    def measured_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The state as a noisy sensor would report it (``state_noise``; the true state without)."""
+    def measured_state(self) -> tuple[float, float, float, float, float]:
+        """(x, y, θ, v, ω) as a noisy sensor reports them (``state_noise``; the true state without)."""
         noise = self.config.state_noise
-        q, nu = self.plant.q, self.plant.nu
+        x, y, th, v, w = self.plant.state()
         if noise is None:
-            return q, nu
-        n = self._rng.standard_normal(5)
-        th = float(q[2]) + noise.heading_rad * n[2]
+            return x, y, th, v, w
+        n = self._rng.standard_normal(5).tolist()
+        th_m = th + noise.heading_rad * n[2]
         d = self.plant.profile.geometry.com_offset_m
-        c, s = math.cos(float(q[2])), math.sin(float(q[2]))
-        v, w = float(nu[0]), float(nu[1])
+        c, s = math.cos(th), math.sin(th)
         xd = v * c - d * s * w + noise.velocity_m_s * n[3]  # C's velocity, measured
         yd = v * s + d * c * w + noise.velocity_m_s * n[4]
-        c, s = math.cos(th), math.sin(th)  # ν̂ = J⁻¹(θ̂) ṗ̂
-        return (np.array([float(q[0]) + noise.position_m * n[0], float(q[1]) + noise.position_m * n[1], th]),
-                np.array([c * xd + s * yd, (c * yd - s * xd) / d]))
+        c, s = math.cos(th_m), math.sin(th_m)  # ν̂ = J⁻¹(θ̂) ṗ̂
+        return (x + noise.position_m * n[0], y + noise.position_m * n[1], th_m,
+                c * xd + s * yd, (c * yd - s * xd) / d)

@@ -173,10 +173,8 @@ def test_state_noise_has_the_stated_sigmas_and_is_seeded():
         world = SimWorld(prof, cfg, VirtualClock(max_step_s=1e-3), Still())
         out = []
         for _ in range(4000):
-            q, nu = world.measured_state()
-            th = q[2]
-            out.append([q[0], q[1], th, nu[0] * math.cos(th) - d * math.sin(th) * nu[1],
-                        nu[0] * math.sin(th) + d * math.cos(th) * nu[1]])
+            x, y, th, v, w = world.measured_state()
+            out.append([x, y, th, v * math.cos(th) - d * math.sin(th) * w, v * math.sin(th) + d * math.cos(th) * w])
         return np.array(out)
 
     a = samples(3)
