@@ -352,7 +352,9 @@ def plot(path: Path, rows: list[dict], override_keys: list[str],
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
         failed = len(rows) - len(ok)
-        ax.set_title(f"{len(rows)} runs, {failed} failed" + (f" ({override_keys[0]} labelled)" if len(override_keys) == 1 else ""))
+        unsettled = sum(1 for r in ok if str(r.get("settled")) not in ("True", "true", "1"))
+        ax.set_title(f"{len(rows)} runs: {failed} failed, {unsettled} did not settle"
+                     + (f"; {override_keys[0]} labelled" if len(override_keys) == 1 else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

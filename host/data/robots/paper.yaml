@@ -1,6 +1,7 @@
 # The paper gives no m, I, d, r, L. These assumed values (in the style of Fierro & Lewis 1997)
 # satisfy Lemma 1, ||I - M^-1 Mbar|| < 1, with Table 1's Mbar = diag(8, 8, 2.5):
-# in nu coordinates diag(1 - 8/10, 1 - 2.58/4.9) = diag(0.20, 0.47) (tests/test_model.py checks it).
+# in nu coordinates diag(1 - 8/10, 1 - 2.58/4.9) = diag(0.20, 0.47)
+# (tests/test_physics.py::test_lemma_1_holds_for_the_shipped_nominal_inertia checks it).
 name: paper
 source: "assumed, DESIGN.md section 2 (Fierro & Lewis 1997 style); torque limit assumed"
 geometry:
