@@ -14,21 +14,28 @@ with -vv). The statuses are :class:`host.cli.exit_codes.ExitCode`.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import logging
-import math
 import os
-import re
-import sys
-from typing import Callable, Sequence
 
-from host.cli.exit_codes import ExitCode
+# One BLAS thread: the loop's vectors are tiny, and OpenBLAS's worker would spin on the other
+# core (≈ 4 µs per 1 kHz step in issue 14's profile) that the run-log writer and the OS need. Set
+# before anything imports numpy; an explicit setting in the environment wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import logging  # noqa: E402
+import math  # noqa: E402
+import re  # noqa: E402
+import sys  # noqa: E402
+from typing import Callable, Sequence  # noqa: E402
+
+from host.cli.exit_codes import ExitCode  # noqa: E402
 
 # subcommand -> module (relative to this package)
 SUBCOMMANDS: dict[str, str] = {
     "run": "run",
     "report": "report",
+    "sweep": "sweep",
     "track": "track",
     "calibrate": "calibrate",
     "bench": "bench",
