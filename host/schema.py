@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Mapping
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from host.config import ConfigError
 
@@ -134,6 +134,9 @@ class Tde(_Model):
     boundary_layer: NonNeg = 0.0
     integral_limit: Pos = 1.0
     reaching_rate_per_s: NonNeg = 0.0
+    noise_band_factor: NonNeg = 0.0
+    noise_window_s: Pos = 0.5
+    tde_filter_s: NonNeg = 0.0
 
     @model_validator(mode="after")
     def _ceiling(self) -> "Tde":
@@ -146,12 +149,15 @@ class Kinematic(_Model):
     k_position: Annotated[list[Pos], Field(min_length=2, max_length=2)] = [2.0, 2.0]
     max_speed_m_s: Pos = 0.5
     max_yaw_rate_rad_s: Pos = 4.0
+    speed_loop_gain_nm_s: NonNeg = 0.0
+    speed_loop_integral_nm_per_rad: NonNeg = 0.0
 
 
 class GainsFile(_Model):
     tde: Tde
     kinematic: Kinematic = Kinematic()
     source: str = ""
+    join_s: NonNeg = 0.0
 
 
 # -------------------------------------------------------------------------- scenario
@@ -184,14 +190,69 @@ class ArenaSection(_Model):
         return self
 
 
+class DisturbanceSection(_Model):
+    """A shaped disturbance (sim.plant.ShapedDisturbance; a sine is the paper's with other figures)."""
+
+    kind: Literal["sine", "square", "step", "pulse"]
+    amplitude_n: Num | None = None
+    rate_rad_s: NonNeg | None = None
+    start_s: NonNeg | None = None
+    width_s: NonNeg | None = None
+    moment_nm: Num | None = None
+
+
+class StateNoiseSection(_Model):
+    position_m: NonNeg = 0.0
+    heading_rad: NonNeg = 0.0
+    velocity_m_s: NonNeg = 0.0
+
+
+Unit = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+
+
+class WebcamSection(_Model):
+    """A real webcam's faults in the software camera (sim/camera.py WebcamFaults); all off by default."""
+
+    auto_exposure: Unit = 0.0
+    auto_exposure_period_s: Pos = 5.0
+    white_balance: Unit = 0.0
+    white_balance_period_s: Pos = 13.0
+    flicker: Unit = 0.0
+    mains_hz: Annotated[float, Field(gt=0, le=1000)] = 50.0
+    duplicate_probability: Unit = 0.0
+    rolling_shutter_s: Unit = 0.0
+    clutter: Annotated[int, Field(ge=0, le=1000)] = 0
+    clutter_seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    distortion: Annotated[list[Num], Field(min_length=4, max_length=14)] | None = None
+    exposure_s: Unit | None = None
+    drop_probability: Unit | None = None
+
+
 class SimSection(_Model):
     start_pose: Triple = [0.0, 0.0, 0.0]
-    disturbance: Literal["none", "paper"] = "none"
+    disturbance: Any = "none"  # "none" | "paper" | a DisturbanceSection mapping
+    state_noise: StateNoiseSection | None = None
     plant_step_s: Annotated[float, Field(ge=MIN_PLANT_STEP_S, le=MAX_PERIOD_S)] = 1e-3
     firmware: Literal["ideal", "model", "avr"] = "ideal"
     faults: list[str] = []
     camera: str | None = None
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    webcam: WebcamSection | None = None
+
+    @field_validator("disturbance")
+    @classmethod
+    def _disturbance(cls, value: Any) -> Any:
+        if value in ("none", "paper"):
+            return value
+        if not isinstance(value, Mapping):
+            raise ValueError(f"disturbance = {_short(value)}: must be none, paper, or a mapping with a kind "
+                             "(sine, square, step, pulse)")
+        try:
+            DisturbanceSection.model_validate(value)
+        except ValidationError as exc:
+            raise ValueError(describe(exc, DisturbanceSection, "").removeprefix("input: ")
+                             .replace("(the file)", "disturbance", 1)) from None
+        return value
 
 
 class EstimatorSection(_Model):

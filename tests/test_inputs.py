@@ -365,3 +365,39 @@ def test_plain_summaries_are_rounded_with_units():
     assert plain_value("latency_ms_p99", 12.3456) == "12.35 ms"
     assert plain_value("steps", 500) == "500"
     assert plain_value("stop_reason", "completed") == "completed"
+
+
+# ------------------------------------------------------------------ the schema and the runtime
+def test_the_schema_knows_every_key_the_runtime_reads():
+    """A key added to a runtime dataclass must be added to host/schema.py too (else the files
+    that use it are refused as 'unknown key'); this names the one missing."""
+    import dataclasses
+
+    from host import schema as S
+    from host.control import GainSet
+    from host.control.kinematic import KinematicGains
+    from host.control.tde import TdeGains
+    from host.estimator import EstimatorConfig
+    from host.model import Actuator, DcMotor, RobotGeometry, RobotProfile, WheelFriction
+    from host.scenario import Arena, Scenario
+    from host.trajectory import TrajectoryConfig
+    from sim.camera import WebcamFaults
+    from sim.world import StateNoise
+
+    pairs = [(S.Tde, TdeGains), (S.Kinematic, KinematicGains), (S.GainsFile, GainSet), (S.ScenarioFile, Scenario),
+             (S.ArenaSection, Arena), (S.RobotFile, RobotProfile), (S.Geometry, RobotGeometry),
+             (S.Actuator, Actuator), (S.Motor, DcMotor), (S.Friction, WheelFriction),
+             (S.TrajectorySection, TrajectoryConfig), (S.EstimatorSection, EstimatorConfig),
+             (S.StateNoiseSection, StateNoise)]
+    for model, cls in pairs:
+        assert set(model.model_fields) == {f.name for f in dataclasses.fields(cls)}, (model.__name__, cls.__name__)
+    webcam = {f.name for f in dataclasses.fields(WebcamFaults)} | {"exposure_s", "drop_probability"}
+    assert set(S.WebcamSection.model_fields) == webcam
+
+
+def test_every_shipped_file_passes_its_schema():
+    from host.config import load_checked, shipped_names
+
+    for kind, folder in (("scenario", "scenarios"), ("robot", "robots"), ("gains", "gains")):
+        for name in shipped_names(folder):
+            load_checked(kind, name)
