@@ -196,7 +196,7 @@ def test_floor_preview_shows_corners_and_fit(bench_model, tmp_path):
     for k in range(2):
         cv2.imwrite(str(d / f"f{k}.png"), img)
     out = tmp_path / "floor.yaml"
-    proc, url = start("calibrate", "floor", "--camera", str(d), "--view", "0", "--calibration", str(BENCH_CAMERA_YAML),
+    proc, url = start("calibrate", "floor", "--camera", str(d), "--view", "0", "--intrinsics", str(BENCH_CAMERA_YAML),
                       "--board", "9x6", "--square", "0.05", "--origin=-0.2,-0.15", "-o", str(out), "--json")
     try:
         deadline = time.monotonic() + 30

@@ -44,7 +44,7 @@ def test_small_target_among_clutter_through_host_track(tmp_path):
         truths.append(truth)
     out = tmp_path / "track.csv"
     lo, hi = CLUTTER_BGR_BOUNDS
-    r = run_host("track", str(seq), "--csv", str(out), "--bgr", ",".join(map(str, lo)), ",".join(map(str, hi)))
+    r = run_host("track", str(seq), "-o", str(out), "--bgr", ",".join(map(str, lo)), ",".join(map(str, hi)))
     assert r.returncode == 0, r.stderr
     with open(out, newline="") as fh:
         csv_rows = list(csv.DictReader(fh))
@@ -80,7 +80,7 @@ def test_seed_and_region_choose_the_target(tmp_path):
     lo, hi = (",".join(map(str, b)) for b in CLUTTER_BGR_BOUNDS)
     u0, v0 = truths[5]["uv"]  # where a user would click in the first frame tracked
     out = tmp_path / "seeded.csv"
-    r = run_host("track", str(seq), "--csv", str(out), "--bgr", lo, hi, "--at", f"{u0 + 3:.0f},{v0 - 2:.0f}",
+    r = run_host("track", str(seq), "-o", str(out), "--bgr", lo, hi, "--at", f"{u0 + 3:.0f},{v0 - 2:.0f}",
                  "--start-frame", "5", "--end-frame", "50")
     assert r.returncode == 0, r.stderr
     with open(out, newline="") as fh:
@@ -92,13 +92,13 @@ def test_seed_and_region_choose_the_target(tmp_path):
         assert math.hypot(float(row["u_px"]) - t[0], float(row["v_px"]) - t[1]) <= ON_TARGET_PX
     # a region that excludes the target: nothing is found, the big look-alike is outside it too
     out2 = tmp_path / "roi.csv"
-    r = run_host("track", str(seq), "--csv", str(out2), "--bgr", lo, hi, "--roi", "0,0,100,100")
+    r = run_host("track", str(seq), "-o", str(out2), "--bgr", lo, hi, "--roi", "0,0,100,100")
     assert r.returncode == 0, r.stderr
     with open(out2, newline="") as fh:
         assert all(row["found"] == "0" for row in csv.DictReader(fh))
     # the region holding only the big look-alike: it is found there, in frame pixels
     out3 = tmp_path / "roi3.csv"
-    r = run_host("track", str(seq), "--csv", str(out3), "--bgr", lo, hi, "--roi", "520,380,100,90", "--end-frame", "5")
+    r = run_host("track", str(seq), "-o", str(out3), "--bgr", lo, hi, "--roi", "520,380,100,90", "--end-frame", "5")
     assert r.returncode == 0, r.stderr
     with open(out3, newline="") as fh:
         rows3 = list(csv.DictReader(fh))
