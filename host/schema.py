@@ -50,10 +50,10 @@ class _Model(BaseModel):
 
 # ----------------------------------------------------------------------------- robot
 class Geometry(_Model):
-    mass_kg: Annotated[float, Field(gt=0, le=1000)]
-    inertia_kg_m2: Annotated[float, Field(gt=0, le=1000)]
-    wheel_radius_m: Annotated[float, Field(gt=0, le=2)]
-    half_track_m: Annotated[float, Field(gt=0, le=5)]
+    mass_kg: Annotated[float, Field(ge=0.01, le=1000)]
+    inertia_kg_m2: Annotated[float, Field(ge=1e-6, le=1000)]
+    wheel_radius_m: Annotated[float, Field(ge=0.005, le=2)]
+    half_track_m: Annotated[float, Field(ge=0.01, le=5)]
     com_offset_m: Annotated[float, Field(ge=-5, le=5)]
 
     @model_validator(mode="after")
@@ -68,8 +68,8 @@ class Geometry(_Model):
 class Motor(_Model):
     supply_v: Annotated[float, Field(gt=0, le=60)]
     driver_drop_v: Annotated[float, Field(ge=0, le=60)]
-    resistance_ohm: Annotated[float, Field(gt=0, le=1e4)]
-    back_emf_v_s_per_rad: Annotated[float, Field(gt=0, le=100)]
+    resistance_ohm: Annotated[float, Field(ge=0.01, le=1e4)]
+    back_emf_v_s_per_rad: Annotated[float, Field(ge=1e-4, le=100)]
     gear_efficiency: Fraction
     pwm_bits: Annotated[int, Field(ge=1, le=16)] = 8
 
@@ -87,7 +87,7 @@ class Motor(_Model):
 
 class Actuator(_Model):
     kind: Literal["torque", "dc_motor"]
-    torque_limit_nm: Annotated[float, Field(gt=0, le=1e4)]
+    torque_limit_nm: Annotated[float, Field(ge=1e-4, le=1e4)]
     motor: Motor | None = None
 
     @model_validator(mode="after")
@@ -369,7 +369,7 @@ class FloorFile(_Model):
 
 class PatchSection(_Model):
     offset_m: Annotated[float, Field(ge=-1, le=1)] = 0.0
-    radius_m: Annotated[float, Field(gt=0, le=1)]
+    radius_m: Annotated[float, Field(ge=0.001, le=1)]  # a patch of at least 1 mm
     hsv_low: Annotated[list[Byte], Field(min_length=3, max_length=3)]
     hsv_high: Annotated[list[Byte], Field(min_length=3, max_length=3)]
     bgr: Bgr = [0, 0, 255]
@@ -385,8 +385,8 @@ class PatchSection(_Model):
 
 
 class PlateSection(_Model):
-    length_m: Annotated[float, Field(gt=0, le=2)] = 0.16
-    width_m: Annotated[float, Field(gt=0, le=2)] = 0.11
+    length_m: Annotated[float, Field(ge=0.001, le=2)] = 0.16
+    width_m: Annotated[float, Field(ge=0.001, le=2)] = 0.11
     bgr: Bgr = [225, 225, 225]
 
 
@@ -408,7 +408,7 @@ class MarkersFile(_Model):
     def _unique(self) -> "MarkersFile":
         names = [r.name for r in self.robots]
         if len(set(names)) != len(names):
-            raise ValueError(f"robot names must be unique, got {names}")
+            raise ValueError(f"robots[].name must be unique, got {names}")
         return self
 
 

@@ -37,7 +37,7 @@ def one_line_naming(r, *words: str) -> str:
 @pytest.mark.parametrize("section, key, value, words", [
     ("motor", "pwm_bits", 0, ("pwm_bits", "greater than or equal to 1")),  # was ZeroDivisionError
     ("motor", "pwm_bits", math.nan, ("pwm_bits",)),  # was "cannot convert float NaN to integer"
-    ("motor", "resistance_ohm", 0, ("resistance_ohm", "greater than 0")),  # was a traceback
+    ("motor", "resistance_ohm", 0, ("resistance_ohm", "greater than or equal to 0.01")),  # was a traceback
     ("motor", "supply_v", -7.4, ("supply_v",)),  # negative supply ran
     ("motor", "supply_v", 1.5, ("supply_v", "driver_drop_v")),  # below the driver's drop: no voltage
 ])

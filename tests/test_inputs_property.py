@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from inputs_helpers import DATA, host, shipped, write  # noqa: E402
@@ -166,13 +166,14 @@ def run_file_mutation(draw):
 
 
 @given(case=run_file_mutation())
-@settings(max_examples=90 * SCALE)
+@settings(max_examples=300 * SCALE)
 def test_mutated_run_files_end_in_a_short_run_or_one_line(tmp_path_factory, case):
     kind, base, path, text = case
     tmp = tmp_path_factory.mktemp("m")
     mutated_path = tmp / f"{kind}.yaml"
     mutated_path.write_text(text)
     r = host(*_sim_argv(kind, base, mutated_path, tmp), limit_s=60)
+    event(f"exit {r.returncode}")
     assert_outcome(r, path, mutated_path, float(BASES[base]), tmp / "run" if r.returncode != 2 else None)
 
 
@@ -186,7 +187,7 @@ OPTIONS = ("--duration", "--period", "--speed", "--seed")
 
 
 @given(option=st.sampled_from(OPTIONS), value=OPTION_VALUES)
-@settings(max_examples=50 * SCALE)
+@settings(max_examples=100 * SCALE)
 def test_numeric_options_end_in_a_short_run_or_one_line(tmp_path_factory, option, value):
     tmp = tmp_path_factory.mktemp("o")
     if option == "--duration":
@@ -198,6 +199,7 @@ def test_numeric_options_end_in_a_short_run_or_one_line(tmp_path_factory, option
     duration = [] if option == "--duration" else ["--duration", "0.02"]
     r = host("run", "--sim", "--scenario", "paper", "--feedback", "state", *duration, f"{option}={value}",
              "--log", str(tmp / "run"), "-q", limit_s=60)
+    event(f"exit {r.returncode}")
     assert "Traceback" not in r.stderr and r.returncode in (0, 2), (r.returncode, r.stderr)
     if r.returncode == 2:
         assert len(r.err_lines) == 1 and option in r.err_lines[0], r.stderr
@@ -240,7 +242,7 @@ def calibration_mutation(draw):
 
 
 @given(case=calibration_mutation())
-@settings(max_examples=45 * SCALE)
+@settings(max_examples=150 * SCALE)
 def test_mutated_calibration_files_end_in_a_track_or_one_line(tmp_path_factory, frame_png, case):
     name, path, text = case
     d = tmp_path_factory.mktemp("cal")
@@ -248,6 +250,7 @@ def test_mutated_calibration_files_end_in_a_track_or_one_line(tmp_path_factory, 
         shutil.copy(src, d / n)
     (d / name).write_text(text)
     r = host("track", str(frame_png), "-o", str(d / "track.csv"), "--calibration", str(d), "-q", limit_s=60)
+    event(f"exit {r.returncode}")
     assert_outcome(r, path, d / name, 0.0, None)
     if r.returncode == 0:
         assert (d / "track.csv").read_text().count("\n") == 2  # the header and the one frame
@@ -263,7 +266,7 @@ def recorded(tmp_path_factory) -> Path:
 
 
 @given(data=st.data())
-@settings(max_examples=15 * SCALE)
+@settings(max_examples=40 * SCALE)
 def test_mutated_recording_description_ends_in_a_replay_or_one_line(tmp_path_factory, recorded, data):
     run = tmp_path_factory.mktemp("r") / "run"
     shutil.copytree(recorded, run)
@@ -275,6 +278,7 @@ def test_mutated_recording_description_ends_in_a_replay_or_one_line(tmp_path_fac
         return
     meta_path.write_text(yaml.safe_dump(mutated, sort_keys=False))
     r = host("replay", str(run), "-o", str(run.parent / "replay"), "-q", limit_s=60)
+    event(f"exit {r.returncode}")
     assert "Traceback" not in r.stderr and r.returncode in (0, 2), (r.returncode, r.stderr)
     errors = [line for line in r.err_lines if ": error: " in line]
     if errors:
