@@ -51,7 +51,7 @@ class RunLog:
     older than that is lost on a crash or Ctrl-C."""
 
     FLUSH_S = 0.25
-    MAX_BATCH_ROWS = 8192  # a batch is handed over when it is this big, whatever the time
+    MAX_BATCH_ROWS = 2048  # a batch is handed over when it is this big, whatever the time
 
     def __init__(self, folder: Path, config: Mapping[str, Any]) -> None:
         self.folder = Path(folder)
@@ -119,7 +119,10 @@ class _RowWriter:
         self._fh, self._ncols = fh, ncols
         self._mod = native.load()
         self._row_format = ",".join(["%.9g"] * ncols) + "\n"
-        self._queue: "queue.Queue[array.array | None]" = queue.Queue()
+        # bounded: a writer that falls behind (a slow disk) holds the loop back, never grows memory
+        self._queue: "queue.Queue[array.array | None]" = queue.Queue(maxsize=32)
+        self._chunk_rows = 512  # formatted into one reused buffer, a chunk at a time
+        self._out = None if self._mod is None else self._mod.ffi.new("char[]", 32 * self._chunk_rows * ncols + 1)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="run-log writer", daemon=True)
         self._thread.start()
@@ -149,7 +152,9 @@ class _RowWriter:
                 if batch is None:
                     return
                 if self._error is None:
-                    self._fh.write(self.format(batch))
+                    k = self._chunk_rows * self._ncols
+                    for i in range(0, len(batch), k):
+                        self._fh.write(self.format(batch[i:i + k]))
                     self._fh.flush()
             except Exception as exc:  # noqa: BLE001 (reported to the loop's thread)
                 self._error = exc
@@ -162,7 +167,7 @@ class _RowWriter:
         if self._mod is not None:
             ffi, lib = self._mod.ffi, self._mod.lib
             cap = 32 * len(batch) + 1
-            out = ffi.new("char[]", cap)
+            out = self._out if self._out is not None and len(self._out) >= cap else ffi.new("char[]", cap)
             n = lib.rowfmt_csv(ffi.from_buffer("double[]", batch), rows, self._ncols, out, cap)
             return ffi.buffer(out, n)[:]
         fmt, k = self._row_format, self._ncols
