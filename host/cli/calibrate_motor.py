@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.sim and not (args.camera and args.port):
         raise CliError("give --camera and --port (the bench), or --sim")
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario or "bench")
     profile = load_profile(scenario.robot)
     if profile.actuator.kind != "dc_motor":
         raise CliError(f"robot '{profile.name}' has no DC motors to calibrate (actuator kind '{profile.actuator.kind}')")
@@ -116,7 +116,7 @@ def _bench_pose_source(args, scenario, profile, gains):
     from host.cli.compose import compose_bench
     from host.cli.run import _confirm_with
 
-    ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, profile.actuator,
+    ends = compose_bench(args.camera, args.port, args.calibration or ".", scenario, profile, gains, profile.actuator,
                          _confirm_with(args))
     feed = ends.feed
 

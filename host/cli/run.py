@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     from host.cli.bench_options import apply_bench
 
     _sigterm_as_interrupt()
-    if args.bench and args.sim:
+    if getattr(args, "bench", None) and args.sim:
         raise CliError("--bench is the bench's profile: drop --sim (or --bench)")
     apply_bench(args, BENCH_OPTIONS, {"scenario": "bench", "calibration": "."})
     if args.sim:
@@ -196,7 +196,7 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     from host.scenario import load_scenario
     from host.trajectory import scaled_to_arena
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario or "bench")  # (None: a caller that skipped run()'s defaults)
     controller_name = args.controller or scenario.controller
     period = args.period or scenario.control_period_s
     duration = args.duration or scenario.duration_s
@@ -226,18 +226,19 @@ def _run(args: argparse.Namespace) -> int:
         from host.cli.live_view import check_view_address
 
         check_view_address(args.view)  # before the robot is armed
-    if args.foxglove:
+    foxglove = getattr(args, "foxglove", None)  # (a Namespace built elsewhere may not have it)
+    if foxglove:
         from host.cli.foxglove_live import check_address
 
-        check_address(args.foxglove)
+        check_address(foxglove)
     if args.sim:
-        speed = args.speed if args.speed is not None else (1.0 if args.view or args.foxglove else 0.0)
+        speed = args.speed if args.speed is not None else (1.0 if args.view or foxglove else 0.0)
         if speed < 0:
             raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
-        ends = compose_bench(args.camera, args.port, args.calibration, spec.scenario, spec.profile, spec.gains,
+        ends = compose_bench(args.camera, args.port, args.calibration or ".", spec.scenario, spec.profile, spec.gains,
                              spec.host_actuator, _confirm_with(args))
 
     folder = Path(args.log) if args.log else None
@@ -361,7 +362,7 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name))
-    if args.foxglove:
+    if getattr(args, "foxglove", None):
         from host.cli.foxglove_live import attach_foxglove
         from host.trajectory import Trajectory
 
