@@ -17,8 +17,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def host(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "host.cli", *argv], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    """The command in this process (no interpreter start-up: these are quick commands)."""
+    import contextlib
+    import io
+
+    from host.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(list(argv))
+    return subprocess.CompletedProcess(list(argv), status, out.getvalue(), err.getvalue())
 
 
 def test_init_bench_writes_a_commented_profile_that_reads_back_and_is_never_overwritten(tmp_path):
@@ -121,5 +129,6 @@ def test_calibrate_colour_reads_and_writes_the_profiles_calibration_folder(tmp_p
 
 def test_run_bench_refuses_sim(tmp_path, calibration_dir):
     bench = _bench(tmp_path, calibration_dir)
-    r = host("run", "--sim", "--bench", str(bench))
+    r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--bench", str(bench)], capture_output=True,
+                       text=True, cwd=REPO, timeout=120)
     assert r.returncode == 2 and "--bench" in r.stderr

@@ -29,6 +29,19 @@ def _host(*argv: str) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
+def _export(*argv: str) -> subprocess.CompletedProcess:
+    """``host export`` in this process (no interpreter start-up)."""
+    import contextlib
+    import io
+
+    from host.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(["export", *argv])
+    return subprocess.CompletedProcess(list(argv), status, out.getvalue(), err.getvalue())
+
+
 def _read(path: Path) -> tuple[dict, dict[str, list]]:
     with open(path, "rb") as fh:
         reader = make_reader(fh)
@@ -46,7 +59,7 @@ def recorded(tmp_path_factory):
     r = _host("run", "--sim", "--feedback", "vision", "--duration", "3", "--record", "--log", str(run),
               "--fault", "occlusion@1.0-1.4", "-q")
     assert r.returncode == 0, r.stderr
-    r = _host("export", str(run), "--mcap", "--json")
+    r = _export(str(run), "--mcap", "--json")
     assert r.returncode == 0, r.stderr
     return run, json.loads(r.stdout.strip().splitlines()[-1]), *_read(run / "run.mcap")
 
@@ -139,17 +152,17 @@ def test_events_and_scene(recorded):
 def test_a_state_feedback_run_exports_without_camera_and_nothing_is_overwritten(tmp_path):
     run = tmp_path / "run"
     assert _host("run", "--sim", "--feedback", "state", "--duration", "1", "--log", str(run), "-q").returncode == 0
-    assert _host("export", str(run), "--mcap").returncode == 0
+    assert _export(str(run), "--mcap").returncode == 0
     channels, messages = _read(run / "run.mcap")
     assert not any(t.startswith("/camera") for t in channels)
     assert len(messages["/step"]) == len(read_steps(run)["t_s"])
     before = (run / "run.mcap").read_bytes()
-    r = _host("export", str(run), "--mcap")
+    r = _export(str(run), "--mcap")
     assert r.returncode == 2 and "--force" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert (run / "run.mcap").read_bytes() == before
-    assert _host("export", str(run), "--mcap", "--force").returncode == 0
+    assert _export(str(run), "--mcap", "--force").returncode == 0
 
 
 def test_not_a_run_folder_is_one_line(tmp_path):
-    r = _host("export", str(tmp_path), "--mcap")
+    r = _export(str(tmp_path), "--mcap")
     assert r.returncode == 2 and "not a run folder" in r.stderr and len(r.stderr.strip().splitlines()) == 1
