@@ -53,9 +53,10 @@ def _start(tmp_path: Path, *argv: str) -> tuple[subprocess.Popen, str, list[str]
 
 @pytest.fixture(scope="module")
 def vision_run(tmp_path_factory):
-    """4 s of the bench scenario with the software camera, in real time, watched from the start."""
+    """4 s of the bench scenario with the software camera, in real time, watched from the start;
+    the marker hidden for a while (the warnings go to /events)."""
     tmp = tmp_path_factory.mktemp("fox")
-    proc, url, lines = _start(tmp, "--feedback", "vision", "--duration", "4")
+    proc, url, lines = _start(tmp, "--feedback", "vision", "--duration", "4", "--fault", "occlusion@2.0-2.4")
     got = watch(url, 60.0)
     proc.wait(timeout=120)
     assert proc.returncode == 0, "".join(lines)[-2000:]
@@ -68,9 +69,12 @@ def test_every_channel_is_advertised_in_foxglove_schemas_and_delivered(vision_ru
     assert {t: c["schemaName"] for t, c in got.channels.items()} == SCHEMAS
     assert got.channels["/step"]["encoding"] == "json"
     assert all(got.channels[t]["encoding"] == "protobuf" for t in SCHEMAS if t != "/step")
-    for topic in set(SCHEMAS) - {"/events"}:  # (a clean run has no warnings to forward)
+    for topic in SCHEMAS:
         assert got.messages.get(topic), f"nothing received on {topic}"
     assert got.closed_by_server  # the server stops with the run
+    # a new subscriber gets the fixed parts at once, not at the next periodic resend (2 s)
+    first_step, first_scene = got.messages["/step"][0][0], got.messages["/scene"][0][0]
+    assert first_scene - first_step < 1.0e9
 
 
 def test_step_messages_are_the_logged_rows_with_their_times_and_none_dropped(vision_run):
@@ -126,17 +130,26 @@ def test_camera_frames_are_jpeg_and_the_marker_is_annotated_where_the_robot_trul
         note = annotations[ts]
         f = fields(note)  # ImageAnnotations: 1 circles, 2 points, 3 texts; each has its stamp (field 1)
         assert stamp_ns(f[3][0]) == stamp_ns(payload)  # the panel pairs them with the image by stamp
-        circles = f.get(1, [])
-        if not circles:
+        markers = [fields(c) for c in f.get(1, []) if fields(c)[3][0] == 16.0]  # the marker's (16 px)
+        if not markers:
             continue
-        u, v, _ = xyz(fields(circles[0])[2][0])
+        u, v, _ = xyz(markers[0][2][0])
         # the truth at the capture time, projected where the camera sees the marker
         k = int(np.argmin(np.abs(steps["t_s"] - stamp_ns(payload) / 1e9)))
         p = np.array([[steps["x_true_m"][k], steps["y_true_m"][k], cam.markers.robots[0].height_m]])
         (tu, tv), = cam.camera.floor_to_pixel(p)
         assert math.hypot(u - tu, v - tv) < 6.0  # px: the robot moves ≲ 2 px between a step and a capture
         checked += 1
-    assert checked > 0.8 * len(images) and capture > 0
+    assert 0.6 * len(images) < checked < len(images) and capture > 0  # (hidden for 0.4 s of 4)
+
+
+def test_the_hosts_warnings_are_forwarded_as_log_messages(vision_run):
+    got, _, summary = vision_run
+    assert summary["safety_events"]["tracking_lost"] >= 1
+    logs = [fields(p) for _, p in got.messages["/events"]]
+    # foxglove.Log: 2 level (WARNING = 3), 3 message, 4 name
+    held = [f for f in logs if b"tracking lost" in f[3][0]]
+    assert held and held[0][2][0] == 3 and held[0][4][0] == b"host.loop"
 
 
 def test_state_feedback_run_has_no_camera_channels(tmp_path):
