@@ -132,3 +132,18 @@ def test_run_bench_refuses_sim(tmp_path, calibration_dir):
     r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--bench", str(bench)], capture_output=True,
                        text=True, cwd=REPO, timeout=120)
     assert r.returncode == 2 and "--bench" in r.stderr
+
+
+def test_pictures_on_the_command_line_win_over_the_profiles_camera(tmp_path, calibration_dir):
+    """calibrate colour IMAGE --bench: the image is used, not the profile's (absent) camera 7."""
+    import cv2
+
+    from host.interfaces import Pose2D
+    from sim.camera import MarkerRenderer, load_software_camera_config
+
+    bench = _bench(tmp_path, calibration_dir, camera="7")
+    frame = MarkerRenderer(load_software_camera_config(), seed=2).render(0.0, {"robot": Pose2D(0.0, 0.0, 0.0)}, 0)
+    cv2.imwrite(str(tmp_path / "frame.png"), frame.image)
+    assert host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0,0,0", "--bench", str(bench)).returncode == 0
+    r = host("calibrate", "colour", "--at", "0,0,0", "--bench", str(bench))  # no image: the profile's camera
+    assert r.returncode == 2 and "camera device 7 cannot be opened" in r.stderr.strip().splitlines()[-1], r.stderr
