@@ -5,6 +5,8 @@ As ``host bench view``: the ``host bench sim`` scenario (bench, vision in the lo
 ``--foxglove 127.0.0.1:0`` and a client in this process that speaks the Foxglove WebSocket
 protocol (``websockets``) and subscribes to every channel. Alternating runs share the
 machine's noise; the result is the medians of each kind and their ratio, with the min-max.
+``--speed 1`` runs in real time instead, where the
+host latency is the number that matters (the real-time factor is then pinned near 1).
 As fast as it goes is the worst case for the loop: the publisher then takes its whole budget
 (1000 rows and 30 frames per wall second) while the loop runs ~20× real time.
 """
@@ -30,6 +32,8 @@ GOALS = {"realtime_factor_ratio": 0.8, "host_ms_p99_ratio": 1.5}
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run (default 30)")
     p.add_argument("--repeats", type=int, default=3, help="runs of each kind, alternating; medians are reported")
+    p.add_argument("--speed", type=float, default=0.0,
+                   help="times real time (default 0: as fast as it goes; 1: real time, as --foxglove runs by default)")
 
 
 @dataclass
@@ -73,12 +77,12 @@ def _watch(url: str, stats: _ClientStats) -> threading.Thread:
     return thread
 
 
-def _one_run(duration: float, foxglove: bool) -> tuple[dict, _ClientStats | None]:
+def _one_run(duration: float, foxglove: bool, speed: float = 0.0) -> tuple[dict, _ClientStats | None]:
     from host.cli import CliError
 
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "bench", "--feedback", "vision",
-                "--duration", str(duration), "--speed", "0", "--json", "--log", f"{tmp}/run", "-q"]
+                "--duration", str(duration), "--speed", str(speed), "--json", "--log", f"{tmp}/run", "-q"]
         if foxglove:
             argv += ["--foxglove", "127.0.0.1:0"]
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -111,8 +115,8 @@ def run(args: argparse.Namespace) -> dict:
     plain: list[dict] = []
     served: list[tuple[dict, _ClientStats]] = []
     for _ in range(max(1, args.repeats)):  # alternate, so both kinds see the same machine load
-        plain.append(_one_run(args.duration, foxglove=False)[0])
-        summary, stats = _one_run(args.duration, foxglove=True)
+        plain.append(_one_run(args.duration, foxglove=False, speed=args.speed)[0])
+        summary, stats = _one_run(args.duration, foxglove=True, speed=args.speed)
         served.append((summary, stats))  # type: ignore[arg-type]
     fox = [s for s, _ in served]
     med = lambda runs, key: statistics.median(r[key] for r in runs)  # noqa: E731
@@ -140,6 +144,7 @@ def run(args: argparse.Namespace) -> dict:
         "client_image_messages": images,
         "client_mb": [round(c.payload_bytes / 1e6, 1) for c in clients],
         "duration_s": args.duration,
+        "speed": args.speed,
         "repeats": args.repeats,
         "goals": {"realtime_factor_ratio": f">= {GOALS['realtime_factor_ratio']}",
                   "host_ms_p99_ratio": f"<= {GOALS['host_ms_p99_ratio']}", "client received steps and images": "> 0"},
