@@ -14,6 +14,7 @@ TARGETS = {
     "vision": "tracker and acquisition time against the tutorial pipeline, accuracy",
     "link": "commands per second, round-trip time and command-to-PWM latency in simavr",
     "sim": "real-time factor and host latency of the vision-in-the-loop sim",
+    "memory": "peak RSS of an hour's paper run at 1 kHz and an hour's vision sim (flat memory)",
     "view": "cost of the live view: real-time factor and host latency with a client watching, vs without",
     "foxglove": "cost of --foxglove: real-time factor and host latency with a client subscribed, vs without",
 }
@@ -43,5 +44,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"benchmark '{args.target}' is not available in this version")
     from host.cli import print_summary
 
-    print_summary(args._bench(args), args.json)
-    return 0
+    from host.cli.exit_codes import ExitCode
+
+    result = args._bench(args)
+    print_summary(result, args.json)
+    # a bench that states goals and misses them says so in its exit status
+    return int(ExitCode.GOALS_MISSED) if result.get("goals_met") is False else int(ExitCode.OK)

@@ -47,10 +47,17 @@ def test_track_video_with_calibration(clip, tmp_path):
                  "--floor", str(BENCH_FLOOR_YAML), "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
-    assert s["frames"] == 40 and s["found"] == 40
+    # the first frame is the tentative lock (confirmed on the next): no position written
+    assert s["frames"] == 40 and s["found"] == 39
     assert s["ms_per_frame"] > 0 and s["ms_per_frame_total"] >= s["ms_per_frame"]
     rows = read_csv(out)
-    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "x_m", "y_m", "theta_rad"]
+    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "area_px", "state", "discs",
+                             "x_m", "y_m", "theta_rad"]
+    assert rows[0]["state"] == "lost" and rows[0]["x_m"] == ""
+    assert {r["state"] for r in rows[1:]} == {"tracking"} and {r["discs"] for r in rows[1:]} == {"2"}
+    # a 1.8 cm disc 1.43 m below the bench lens (fx 458 px): pi (0.018 * 458 / 1.43)^2 ~ 104 px
+    areas = [float(r["area_px"]) for r in rows[1:]]
+    assert 90 < min(areas) and max(areas) < 125 and max(areas) / min(areas) < 1.15
     assert len(rows) == 40
     for row, (pose, _uv, _f) in zip(rows[2:], truths[2:]):  # the decoder adds its own JPEG pass
         assert float(row["confidence"]) == 1.0
@@ -65,8 +72,8 @@ def test_track_single_colour_in_pixels(clip, tmp_path):
     r = run_host("track", str(d / "seq" / "*.png"), "--csv", str(out), "--hsv", "45,100,50", "75,255,255", "--json")
     assert r.returncode == 0, r.stderr
     rows = read_csv(out)
-    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence"]
-    for row, (_p, _uv, front) in zip(rows, truths):
+    assert list(rows[0]) == ["frame", "t_s", "u_px", "v_px", "found", "confidence", "area_px", "state"]
+    for row, (_p, _uv, front) in zip(rows[1:], truths[1:]):
         assert row["found"] == "1"
         assert math.hypot(float(row["u_px"]) - front[0], float(row["v_px"]) - front[1]) < 0.5
 
@@ -76,7 +83,7 @@ def test_track_bgr_bounds_and_a_directory(clip, tmp_path):
     out = tmp_path / "out.csv"
     r = run_host("track", str(d / "seq"), "--csv", str(out), "--bgr", "0,90,0", "110,255,120", "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.strip().splitlines()[-1])["found"] == 40
+    assert json.loads(r.stdout.strip().splitlines()[-1])["found"] == 39
 
 
 def test_track_bad_input_is_one_line(clip, tmp_path):
@@ -148,12 +155,16 @@ def test_live_reader_keeps_only_the_newest_frame(clip):
 
 
 def test_bench_vision_reports_every_key_and_its_accuracy():
-    r = run_host("bench", "vision", "--json", "--frames", "60", "--no-720p")
-    assert r.returncode == 0, r.stderr
+    r = run_host("bench", "vision", "--json", "--frames", "60", "--no-720p", "--runs", "1")
     s = json.loads(r.stdout.strip().splitlines()[-1])
+    # timing goals may miss on a loaded machine: then the status says so (4), never a crash
+    assert r.returncode == (0 if s["goals_met"] else 4), r.stderr
+    assert s["goals_met"] == (not s["misses"]) and s["runs"] == 1
     for key in ("acquire_ms", "track_ms", "reference_ms", "acquire_speedup", "track_speedup", "rms_px",
-                "reference_rms_px", "heading_rms_deg", "render_fps"):
-        assert key in s and isinstance(s[key], (int, float))
+                "reference_rms_px", "heading_rms_deg", "render_fps", "track_speedup_warm", "acquire_speedup_warm",
+                "track_ms_warm", "track_speedup_min", "track_speedup_max", "load_average"):
+        assert key in s and isinstance(s[key], (int, float)), key
+    assert s["track_speedup"] == pytest.approx(s["reference_ms"] / s["track_ms"], rel=0.01)
     # accuracy only: timing goals are checked by running the benchmark, never by a test
     assert s["rms_px"] <= 0.25 and s["heading_rms_deg"] <= 0.5
     assert s["rms_px"] <= s["reference_rms_px"]
