@@ -28,6 +28,7 @@ from typing import Sequence  # noqa: E402
 SUBCOMMANDS: dict[str, str] = {
     "run": "run",
     "report": "report",
+    "sweep": "sweep",
     "track": "track",
     "calibrate": "calibrate",
     "bench": "bench",
