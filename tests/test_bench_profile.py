@@ -147,3 +147,21 @@ def test_pictures_on_the_command_line_win_over_the_profiles_camera(tmp_path, cal
     assert host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0,0,0", "--bench", str(bench)).returncode == 0
     r = host("calibrate", "colour", "--at", "0,0,0", "--bench", str(bench))  # no image: the profile's camera
     assert r.returncode == 2 and "camera device 7 cannot be opened" in r.stderr.strip().splitlines()[-1], r.stderr
+
+
+def test_every_key_of_the_profile_reaches_its_run_option_and_flags_win(tmp_path, calibration_dir):
+    """run's options from the profile, paths resolved against its folder, baud through to --baud."""
+    from host.cli import parse_args
+    from host.cli.bench_options import apply_bench
+    from host.cli.run import BENCH_OPTIONS
+
+    bench = _bench(tmp_path, calibration_dir, camera="1", port="socket://127.0.0.1:9", baud=57600, motor="motor.yaml",
+                   scenario="paper", controller="kinematic", view="8765", foxglove="127.0.0.1:8766")
+    args = parse_args(["run", "--bench", str(bench)])
+    apply_bench(args, BENCH_OPTIONS)
+    assert (args.camera, args.port, args.baud, args.calibration, args.motor, args.scenario, args.controller,
+            args.view, args.foxglove) == ("1", "socket://127.0.0.1:9", 57600, str(bench / "cal"),
+                                          str(bench / "motor.yaml"), "paper", "kinematic", "8765", "127.0.0.1:8766")
+    args = parse_args(["run", "--bench", str(bench), "--baud", "9600", "--camera", "0", "--calibration", "elsewhere"])
+    apply_bench(args, BENCH_OPTIONS)
+    assert (args.baud, args.camera, args.calibration, args.port) == (9600, "0", "elsewhere", "socket://127.0.0.1:9")

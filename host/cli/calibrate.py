@@ -91,7 +91,10 @@ def _with_bench(args: argparse.Namespace) -> None:
     from host.cli import CliError
     from host.cli.bench_options import apply_bench
 
-    options = {"camera": "camera"}
+    # the profile's camera only where no picture was given: images on the command line win too
+    given = {"intrinsics": lambda: bool(args.images), "floor": lambda: bool(args.image or args.points),
+             "colour": lambda: bool(args.image), "motor": lambda: bool(args.sim)}[args.kind]()
+    options = {} if given else {"camera": "camera"}
     if args.kind == "motor":
         options.update(port="port", baud="baud", calibration="calibration", scenario="scenario")
     _, cal = apply_bench(args, options)
