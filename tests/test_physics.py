@@ -20,9 +20,14 @@ def _frictionless(name="paper"):
 
 DUTY = (0.30, -0.10)  # a turning, accelerating robot
 
+# every integration test runs on both RK4 steps: the compiled one (sim/native, what runs by
+# default once built) and the Python reference (a mutation in either must be caught)
+STEPS = pytest.mark.parametrize("native", [True, False], ids=["compiled", "python"])
 
-def _end_state(prof, h, duration=1.0, disturbance=PaperDisturbance()):
-    plant = Plant(prof, np.array([0.5, -0.2, 0.3]), nu0=np.array([0.4, 0.8]), disturbance=disturbance, max_step_s=h)
+
+def _end_state(prof, h, native, duration=1.0, disturbance=PaperDisturbance()):
+    plant = Plant(prof, np.array([0.5, -0.2, 0.3]), nu0=np.array([0.4, 0.8]), disturbance=disturbance, max_step_s=h,
+                  native=native)
     # the disturbance is evaluated at the pose where advance() starts: advance step by step
     t = 0.0
     while t < duration - 1e-12:
@@ -31,22 +36,24 @@ def _end_state(prof, h, duration=1.0, disturbance=PaperDisturbance()):
     return np.concatenate([plant.q, plant.nu])
 
 
-def test_the_integrator_is_fourth_order():
+@STEPS
+def test_the_integrator_is_fourth_order(native):
     """Halving h divides the error by 2⁴ = 16 (forward Euler: 2)."""
     prof = _frictionless()
     assert stable_step_s(prof) == math.inf  # no friction: no sub-steps, h is the step
-    states = [_end_state(prof, h) for h in (0.04, 0.02, 0.01, 0.005)]
+    states = [_end_state(prof, h, native) for h in (0.04, 0.02, 0.01, 0.005)]
     d = [np.linalg.norm(states[i] - states[i + 1]) for i in range(3)]
     ratios = [d[0] / d[1], d[1] / d[2]]
     assert all(12.0 < r < 20.0 for r in ratios), ratios
 
 
-def test_no_lateral_drift_in_the_integrated_positions():
+@STEPS
+def test_no_lateral_drift_in_the_integrated_positions(native):
     """The axle's centre P₀ = C − d (cos θ, sin θ) moves only along the heading: the sideways part
     of its integrated displacement stays at rounding level over 5 m of turning motion."""
     prof = load_profile("paper")
     d = prof.geometry.com_offset_m
-    plant = Plant(prof, np.array([0.0, 0.0, 0.0]), nu0=np.array([1.0, 0.0]), max_step_s=1e-3)
+    plant = Plant(prof, np.array([0.0, 0.0, 0.0]), nu0=np.array([1.0, 0.0]), max_step_s=1e-3, native=native)
     h = 1e-3
     lateral, travelled = 0.0, 0.0
     x, y, th = plant.q.tolist()
@@ -66,14 +73,16 @@ def test_no_lateral_drift_in_the_integrated_positions():
     assert abs(lateral) < 1e-6 * travelled
 
 
+@STEPS
 @pytest.mark.parametrize("disturbance", [no_disturbance, PaperDisturbance()])
-def test_energy_balance_with_friction_off(disturbance):
+def test_energy_balance_with_friction_off(disturbance, native):
     """ΔT = ∫ (τᵀ ω_wheels − τ_dᵀ q̇) dt, T = ½ νᵀ M_ν ν: the work of the wheel torques minus the
     disturbance's (eq. (4) puts τ_d on the side of M q̈)."""
     prof = _frictionless()
     g = prof.geometry
     m_nu = reduced_inertia(g.mass_kg, g.inertia_kg_m2, g.com_offset_m)
-    plant = Plant(prof, np.array([0.0, 0.0, 0.4]), nu0=np.array([0.5, -0.3]), disturbance=disturbance, max_step_s=1e-4)
+    plant = Plant(prof, np.array([0.0, 0.0, 0.4]), nu0=np.array([0.5, -0.3]), disturbance=disturbance, max_step_s=1e-4,
+                  native=native)
     h, work = 1e-4, 0.0
 
     def power(t, q, nu):
@@ -98,12 +107,13 @@ def test_energy_balance_with_friction_off(disturbance):
     assert energy1 - energy0 == pytest.approx(work, rel=1e-5)
 
 
-def test_the_disturbance_enters_with_eq_4s_sign_and_size():
+@STEPS
+def test_the_disturbance_enters_with_eq_4s_sign_and_size(native):
     """At rest, no torque, no friction, θ = 0, t = π/2: τ_d = (6, 6, 0) N. Eq. (4) gives
     m v̇ = −(cos θ f_x + sin θ f_y) = −6 N and (I − m d²) ω̇ = −d (cos θ f_y − sin θ f_x) = −0.6 N·m."""
     prof = _frictionless()
     g = prof.geometry
-    plant = Plant(prof, np.zeros(3), disturbance=PaperDisturbance(), max_step_s=1e-3)
+    plant = Plant(prof, np.zeros(3), disturbance=PaperDisturbance(), max_step_s=1e-3, native=native)
     _, nu_dot, _ = plant.derivatives(math.pi / 2, np.zeros(3), np.zeros(2), np.zeros(2))
     assert nu_dot[0] == pytest.approx(-6.0 / g.mass_kg, rel=1e-12)
     assert nu_dot[1] == pytest.approx(-g.com_offset_m * 6.0 / (g.inertia_kg_m2 - g.mass_kg * g.com_offset_m**2),
@@ -114,12 +124,13 @@ def test_the_disturbance_enters_with_eq_4s_sign_and_size():
     assert plant.nu[0] == pytest.approx(-0.6 * 0.01, rel=1e-3)
 
 
+@STEPS
 @pytest.mark.parametrize("plant_step_s", [0.001, 0.01, 0.0333])
-def test_an_unpowered_bench_robot_comes_to_rest(plant_step_s):
+def test_an_unpowered_bench_robot_comes_to_rest(plant_step_s, native):
     """The bench scenario's plant step (10 ms) once left ω at −0.044 rad/s for ever with zero duty:
     RK4 on the stiff smoothed Coulomb term (h λ ≈ 8.5) had a false equilibrium. Sub-steps fix it."""
     prof = load_profile("bench")
-    plant = Plant(prof, np.zeros(3), nu0=np.array([0.2, 2.0]), max_step_s=plant_step_s)
+    plant = Plant(prof, np.zeros(3), nu0=np.array([0.2, 2.0]), max_step_s=plant_step_s, native=native)
     t = 0.0
     while t < 3.0:
         t += plant_step_s
@@ -130,12 +141,13 @@ def test_an_unpowered_bench_robot_comes_to_rest(plant_step_s):
     assert abs(plant.q[2] - theta_then) < 1e-3  # no creeping heading
 
 
-def test_sub_steps_match_a_fine_integration():
+@STEPS
+def test_sub_steps_match_a_fine_integration(native):
     """The bench plant at its 10 ms step agrees with a 0.1 ms integration under a changing duty."""
     prof = load_profile("bench")
 
     def run(h):
-        plant = Plant(prof, np.zeros(3), max_step_s=h)
+        plant = Plant(prof, np.zeros(3), max_step_s=h, native=native)
         for k in range(200):  # 2 s at 100 Hz duty updates
             plant.advance((k + 1) * 0.01, (0.6 * math.sin(0.05 * k) + 0.3, 0.5 * math.cos(0.07 * k)))
         return np.concatenate([plant.q, plant.nu])

@@ -16,6 +16,7 @@ tde:
   boundary_layer: 0.0
   integral_limit: 0.2
 kinematic:
-  k_position: [12.0, 12.0]   # the best-tuned: 16 starts to oscillate (docs/controller.md)
+  k_position: [12.0, 12.0]   # the tuning rule's pick (docs/controller.md): 16 is over the PWM-activity cap
   max_speed_m_s: 0.4
   max_yaw_rate_rad_s: 4.0
+  speed_loop_gain_nm_s: 0.005  # its own wheel-speed loop, torque through the motor model (0: steady-state PWM)
