@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else (Path(args.calibration) / "motor.yaml" if args.calibration
                                                       else Path("motor.yaml"))
     refuse_overwrite(output, args.force)  # before the robot moves
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario or "bench")
     profile = load_profile(scenario.robot)
     if profile.actuator.kind != "dc_motor":
         raise CliError(f"robot '{profile.name}' has no DC motors to calibrate (actuator kind '{profile.actuator.kind}')")
@@ -131,7 +131,7 @@ def _bench_pose_source(args, scenario, profile, gains):
     from host.cli.compose import compose_bench
     from host.cli.run import _confirm_with
 
-    ends = compose_bench(args.camera, args.port, args.calibration, scenario, profile, gains, profile.actuator,
+    ends = compose_bench(args.camera, args.port, args.calibration or ".", scenario, profile, gains, profile.actuator,
                          _confirm_with(args), baud=args.baud)
     feed = ends.feed
 
