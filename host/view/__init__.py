@@ -9,8 +9,8 @@ camera. See docs/view.md.
 from host.view.publisher import PublisherConfig, TraceSample, ViewPublisher, row_status
 from host.view.render import (CameraAnnotator, CameraAnnotatorConfig, Renderer, TopDownConfig, TopDownRenderer,
                               encode_jpeg, reference_path)
-from host.view.server import ViewConfig, ViewServer, is_loopback, parse_bind
+from host.view.server import ViewConfig, ViewServer, host_allowed, is_loopback, parse_bind, parse_since
 
 __all__ = ["CameraAnnotator", "CameraAnnotatorConfig", "PublisherConfig", "Renderer", "TopDownConfig",
-           "TopDownRenderer", "TraceSample", "ViewConfig", "ViewPublisher", "ViewServer", "encode_jpeg",
-           "is_loopback", "parse_bind", "reference_path", "row_status"]
+           "TopDownRenderer", "TraceSample", "ViewConfig", "ViewPublisher", "ViewServer", "encode_jpeg", "host_allowed",
+           "is_loopback", "parse_bind", "parse_since", "reference_path", "row_status"]

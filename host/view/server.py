@@ -7,17 +7,26 @@ Endpoints (``docs/view.md``)::
     /snapshot.jpg   one annotated picture, rendered on request
     /state.json     the newest numbers and the trace samples after ``?since=SEQ``
 
-Threads: ``ThreadingHTTPServer`` gives each connection its own daemon thread, and one
-encoder thread draws and JPEG-encodes the newest state at most ``max_fps`` times a second —
-only while a stream client is connected, and only when something new arrived. Each stream
-client sends the newest JPEG when its previous write has finished, so a slow browser skips
-frames and only its own thread waits; the control loop never waits for any of this.
+Threads: each connection gets its own daemon thread, at most ``max_connections`` at a time
+(one more is answered 503 at once, from the accepting thread), and one encoder thread draws
+and JPEG-encodes the newest state at most ``max_fps`` times a second — only while a stream
+client is connected, and only when something new arrived. Each stream client sends the
+newest JPEG when its previous write has finished, so a slow browser skips frames and only
+its own thread waits; the control loop never waits for any of this.
+
+Hardening (every refusal is a 4xx or 503 with a one-line reason, and one log line — never a
+traceback): the request line and headers must arrive within ``request_timeout_s`` in total
+(slowloris) and fit ``max_header_bytes`` and ``max_headers``; the Host header must name this
+machine (an IP literal, ``localhost``, the bound name or the host name), so a DNS-rebinding
+page cannot read the view; only GET (and POST for the control endpoints) is served.
 """
 
 from __future__ import annotations
 
+import io
 import ipaddress
 import json
+import re
 import logging
 import math
 import socket
@@ -44,12 +53,20 @@ class ViewConfig:
     jpeg_quality: int = 80
     poll_ms: int = 250  # how often the page asks for /state.json
     send_timeout_s: float = 10.0  # a client that accepts no bytes for this long is dropped
+    request_timeout_s: float = 5.0  # the whole request head (line + headers) within this (slowloris)
+    max_header_bytes: int = 16 * 1024  # request line + headers; browsers send well under 2 KiB
+    max_headers: int = 48
+    max_connections: int = 32  # open connections at once (each stream client holds one); 503 beyond
+    listen_backlog: int = 64
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise ValueError(f"port {self.port} is not in 0..65535")
         if self.max_fps <= 0 or not 1 <= self.jpeg_quality <= 100:
             raise ValueError("max_fps must be positive and jpeg_quality in 1..100")
+        if min(self.request_timeout_s, self.send_timeout_s) <= 0 or min(
+                self.max_header_bytes, self.max_headers, self.max_connections, self.listen_backlog) < 1:
+            raise ValueError("the view's timeouts and limits must be positive")
 
 
 def parse_bind(spec: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
@@ -81,6 +98,47 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def host_allowed(header: str | None, bound_host: str) -> bool:
+    """Whether a request's Host header names this machine (the DNS-rebinding check).
+
+    A rebinding page reaches the view under the attacker's own domain name, so a name is
+    accepted only when it is ``localhost``, the name the view was bound to, or this machine's
+    host name; an IP literal is always fine (no DNS involved). The port is not compared: an
+    SSH tunnel (``ssh -L 9000:127.0.0.1:8765``) legitimately changes it.
+    """
+    if not header:
+        return False
+    name = header.strip()
+    if name.startswith("["):
+        name, sep, _ = name[1:].partition("]")
+        if not sep:
+            return False
+    elif name.count(":") == 1:
+        name = name.split(":", 1)[0]
+    name = name.rstrip(".").lower()
+    if not name:
+        return False
+    if name in ("localhost", bound_host.strip("[]").lower(), socket.gethostname().lower()):
+        return True
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
+
+
+_SINCE = re.compile(r"[0-9]{1,18}")  # ASCII digits only ('²'.isdigit() is True), and bounded
+
+
+def parse_since(values: list[str] | None) -> int:
+    """``?since=SEQ`` → SEQ (0 when absent); ValueError names what is allowed."""
+    if not values:
+        return 0
+    if len(values) > 1 or not _SINCE.fullmatch(values[0]):
+        raise ValueError("since must be one whole number from 0 to 10^18 (the trace's last_seq)")
+    return int(values[0])
+
+
 def _page() -> bytes:
     return resources.files("host.view").joinpath("page.html").read_bytes()
 
@@ -106,18 +164,20 @@ class ViewServer:
         self._jpeg_seq = 0
         self._stream_clients = 0
         self._connections: set[socket.socket] = set()
+        self._open = 0  # connections being served (the bounded pool)
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._httpd: ThreadingHTTPServer | None = None
         self._page = _page()
-        self.stats = {"frames_encoded": 0, "frames_sent": 0, "stream_clients_served": 0, "encode_ms_total": 0.0}
+        self.stats = {"frames_encoded": 0, "frames_sent": 0, "stream_clients_served": 0, "encode_ms_total": 0.0,
+                      "refused_busy": 0}
 
     # ------------------------------------------------------------ life cycle
     def start(self) -> str:
         """Bind and serve in daemon threads; returns the URL. OSError if the address is taken."""
         host = self.config.host
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
-        server_class = type("_ViewHTTPServer", (_QuietServer,), {"address_family": family})
+        server_class = type("_ViewHTTPServer", (_QuietServer,), {"address_family": family, "view": self})
         handler = type("_BoundHandler", (_Handler,), {"view": self})
         self._httpd = server_class((host, self.config.port), handler)
         for name, target in (("view-http", self._serve), ("view-encoder", self._encode_loop)):
@@ -263,6 +323,18 @@ class ViewServer:
         with self._cond:
             self.stats["frames_sent"] += 1
 
+    def _admit(self) -> bool:
+        with self._cond:
+            if self._open >= self.config.max_connections:
+                self.stats["refused_busy"] += 1
+                return False
+            self._open += 1
+            return True
+
+    def _release(self) -> None:
+        with self._cond:
+            self._open -= 1
+
     def _track(self, conn: socket.socket, add: bool) -> None:
         with self._cond:
             (self._connections.add if add else self._connections.discard)(conn)
@@ -272,18 +344,68 @@ class ViewServer:
         return self._stop.is_set()
 
 
+class _Refused(Exception):
+    """A request answered with an error status; ``reason`` is the one line it gets."""
+
+    def __init__(self, status: int, reason: str) -> None:
+        super().__init__(reason)
+        self.status, self.reason = status, reason
+
+
+class _ClientGone(Exception):
+    pass
+
+
+_BUSY = (b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+         b"Retry-After: 2\r\nConnection: close\r\nContent-Length: 57\r\n\r\n"
+         b"too many connections to the live view: close a tab first\n")
+
+
 class _QuietServer(ThreadingHTTPServer):
     daemon_threads = True  # a client thread never keeps the process alive
     allow_reuse_address = True
+    view: ViewServer  # set on the subclass made by ViewServer.start
+
+    def server_activate(self) -> None:
+        self.socket.listen(self.view.config.listen_backlog)  # socketserver's default is 5
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        # a bounded pool: one thread per connection up to max_connections, then 503 at once
+        # from this (the accepting) thread, without blocking: the answer fits the send buffer
+        if not self.view._admit():
+            try:
+                request.setblocking(False)
+                request.send(_BUSY)
+            except OSError:
+                pass
+            log.warning("live view: %s refused (503): %d connections open", client_address[0],
+                        self.view.config.max_connections)
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self.view._release()
+            raise
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.view._release()
 
     def handle_error(self, request: Any, client_address: Any) -> None:
-        # socketserver prints tracebacks on stderr; a view bug goes to the log instead, once per request
-        log.exception("live view: request from %s failed", client_address[0])
+        # socketserver prints tracebacks on stderr; a view bug is one log line (the traceback at -v)
+        log.error("live view: a request from %s failed (a bug in the view: run with -v for the traceback)",
+                  client_address[0])
+        log.debug("live view: request failure", exc_info=True)
 
 
 class _Handler(BaseHTTPRequestHandler):
     view: ViewServer  # set on the subclass made by ViewServer.start
     server_version = "tde-robot-view/1"
+    default_request_version = "HTTP/1.0"  # every answer has a status line, even to a bare "GARBAGE"
+    _body_start = b""
 
     def setup(self) -> None:
         super().setup()
@@ -299,32 +421,131 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 (the base class's name)
         log.debug("%s %s", self.address_string(), format % args)
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
-        url = urlsplit(self.path)
+    def log_error(self, format: str, *args: Any) -> None:  # noqa: A002
+        log.warning("live view: %s: %s", self.address_string(), format % args)
+
+    # ------------------------------------------------------------- one request
+    def handle_one_request(self) -> None:
+        """Read the head within the limits, check it, then dispatch (one request per connection)."""
+        self.close_connection = True
+        self.raw_requestline, self.requestline, self.request_version, self.command = b"", "", "", ""
         try:
-            if url.path in ("/", "/index.html"):
-                self._send(200, "text/html; charset=utf-8", self.view._page)
-            elif url.path == "/state.json":
-                since = parse_qs(url.query).get("since", ["0"])[0]
-                body = json.dumps(self.view.state(int(since) if since.lstrip("-").isdigit() else 0),
-                                  allow_nan=False, separators=(",", ":"))
-                self._send(200, "application/json", body.encode())
-            elif url.path == "/snapshot.jpg":
-                self._send(200, "image/jpeg", self.view.render_jpeg())
-            elif url.path == "/stream.mjpg":
-                self._stream()
-            elif url.path == "/favicon.ico":
-                self._send(204, "image/x-icon", b"")
-            else:
-                self._send(404, "text/plain; charset=utf-8", b"not found: try / , /stream.mjpg, /snapshot.jpg, /state.json\n")
+            head = self._read_head()
+        except _ClientGone:
+            return
+        except _Refused as r:
+            self._refuse(r)
+            return
+        real_rfile, self.rfile = self.rfile, io.BytesIO(head)
+        try:
+            self.raw_requestline = self.rfile.readline(65537)
+            if not self.parse_request():  # a malformed line: it has answered 400 (and logged)
+                return
+        finally:
+            self.rfile = real_rfile
+        self.connection.settimeout(self.view.config.send_timeout_s)
+        try:
+            self._dispatch()
+            self.wfile.flush()
+        except _Refused as r:
+            self._refuse(r)
         except (BrokenPipeError, ConnectionResetError, TimeoutError, OSError) as exc:
             log.debug("live view client %s went away: %s", self.address_string(), exc)
 
-    def _send(self, status: int, content_type: str, body: bytes) -> None:
+    def _read_head(self) -> bytes:
+        """The request line and headers, from the socket, under a total deadline and a size cap."""
+        cfg = self.view.config
+        deadline = time.monotonic() + cfg.request_timeout_s
+        buf = bytearray()
+        while True:
+            end = _head_end(buf)
+            if end >= 0:
+                break
+            if len(buf) > cfg.max_header_bytes:
+                raise _Refused(431, f"request headers over {cfg.max_header_bytes} bytes")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _Refused(408, f"request not complete within {cfg.request_timeout_s:g} s")
+            self.connection.settimeout(left)
+            try:
+                chunk = self.connection.recv(4096)
+            except TimeoutError:
+                raise _Refused(408, f"request not complete within {cfg.request_timeout_s:g} s") from None
+            except OSError:
+                raise _ClientGone from None
+            if not chunk:
+                if buf.strip():
+                    log.debug("live view: %s closed mid-request", self.address_string())
+                raise _ClientGone
+            buf += chunk
+        if end > cfg.max_header_bytes:
+            raise _Refused(431, f"request headers over {cfg.max_header_bytes} bytes")
+        head = bytes(buf[:end])
+        if head.count(b"\n") - 2 > cfg.max_headers:
+            raise _Refused(431, f"more than {cfg.max_headers} request headers")
+        self._body_start = bytes(buf[end:])
+        return head
+
+    def _refuse(self, r: _Refused) -> None:
+        what = self.requestline[:120] if self.requestline else "(request)"
+        log.warning("live view: %s %s: %d %s", self.address_string(), what, r.status, r.reason)
+        try:
+            self._send(r.status, "text/plain; charset=utf-8", (r.reason + "\n").encode(),
+                       {"Allow": "GET, POST"} if r.status == 405 else None)
+        except OSError:
+            pass
+
+    def send_error(self, code: int, message: str | None = None, explain: str | None = None) -> None:
+        # the base class's HTML page says the same; keep it, but as one line of plain text
+        log.warning("live view: %s %s: %d %s", self.address_string(), self.requestline[:120] or "(request)",
+                    code, message or "")
+        self.close_connection = True
+        try:
+            self._send(code, "text/plain; charset=utf-8", f"{message or code}\n".encode())
+        except OSError:
+            pass
+
+    def _dispatch(self) -> None:
+        if not host_allowed(self.headers.get("Host"), self.view.config.host):
+            raise _Refused(403, f"Host '{(self.headers.get('Host') or '')[:80]}' is not this machine "
+                                "(open the URL the run printed)")
+        if self.command == "GET":
+            self._get()
+        elif self.command == "POST":
+            self._post()
+        else:
+            raise _Refused(405, f"{self.command[:20]} is not served: only GET (and POST for the controls)")
+
+    def _get(self) -> None:
+        url = urlsplit(self.path)
+        if url.path in ("/", "/index.html"):
+            self._send(200, "text/html; charset=utf-8", self.view._page)
+        elif url.path == "/state.json":
+            try:
+                since = parse_since(parse_qs(url.query, keep_blank_values=True, max_num_fields=16).get("since"))
+            except ValueError as exc:
+                raise _Refused(400, str(exc)) from None
+            body = json.dumps(self.view.state(since), allow_nan=False, separators=(",", ":"))
+            self._send(200, "application/json", body.encode())
+        elif url.path == "/snapshot.jpg":
+            self._send(200, "image/jpeg", self.view.render_jpeg())
+        elif url.path == "/stream.mjpg":
+            self._stream()
+        elif url.path == "/favicon.ico":
+            self._send(204, "image/x-icon", b"")
+        else:
+            raise _Refused(404, "not found: try / , /stream.mjpg, /snapshot.jpg, /state.json")
+
+    def _post(self) -> None:
+        raise _Refused(405, "the view is read-only: POST is for the controls (host run --view-control)")
+
+    def _send(self, status: int, content_type: str, body: bytes, headers: Mapping[str, str] | None = None) -> None:
         self.send_response(status)
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
+        for k, v in (headers or {}).items():
+            self.send_header(k, v)
         self.end_headers()
         self.wfile.write(body)
 
@@ -350,3 +571,9 @@ class _Handler(BaseHTTPRequestHandler):
                 view._frame_sent()
         finally:
             view._stream_ended()
+
+
+def _head_end(buf: bytearray) -> int:
+    """Index just past the blank line that ends a request head (CRLF or bare LF), or -1."""
+    ends = [i + n for i, n in ((buf.find(b"\r\n\r\n"), 4), (buf.find(b"\n\n"), 2)) if i >= 0]
+    return min(ends) if ends else -1

@@ -146,7 +146,7 @@ def test_a_stalled_client_neither_blocks_the_publisher_nor_other_clients():
     stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # fills after a frame or two
     try:
         stalled.connect(("127.0.0.1", server.port))
-        stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")  # ... and never reads
+        stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")  # ... and never reads
         before = steps[0]
         frames, to_stalled_at = 0, {}
         with urllib.request.urlopen(server.url + "stream.mjpg", timeout=30) as r:
