@@ -11,6 +11,9 @@ rules (docs/bench.md):
   the link to be re-armed (``rearm``: the CLI's prompt or ``--yes``);
 * estimated speed above ``max_speed_m_s`` → zero duty;
 * the robot at the arena margin → stop and end the run;
+* an operator's STOP → zero duty until ARM; teleop drives only where the controller could
+  (the holds above and the arena margin apply) and through the same actuation
+  (:mod:`host.operator`, read once per step);
 * exit, Ctrl-C, SIGTERM → stop sent, run log flushed.
 """
 
@@ -26,11 +29,12 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from host.actuation import Actuation
-from host.control.base import ControlInput, Controller
+from host.control.base import ControlInput, ControlOutput, Controller
 from host.estimator import StateEstimate
 from host.interfaces import Clock, FirmwareState, Link, Pose2D, WheelDuty
 from host.metrics import summarise, timing_summary
 from host.observers import notify
+from host.operator import OperatorCommands, OperatorDecision, OperatorMode
 from host.model import RobotGeometry, wheel_speeds
 from host.runlog import STEP_COLUMNS, RunLog
 from host.scenario import Arena
@@ -102,7 +106,8 @@ class ControlLoop:
                  rearm: Callable[[], bool] | None = None,
                  accepted_in_a_row: Callable[[], int] | None = None,
                  arrival_wall_fn: Callable[[], float | None] | None = None,
-                 measured_fn: Callable[[], Pose2D | None] | None = None) -> None:
+                 measured_fn: Callable[[], Pose2D | None] | None = None,
+                 operator: OperatorCommands | None = None) -> None:
         self.config = config
         self.clock = clock
         self.pacer = pacer
@@ -137,6 +142,9 @@ class ControlLoop:
         self._hold_reason = ""
         self.step_observers: list[StepObserver] = []
         self.t0_s: float | None = None  # clock time of the first step (set by run)
+        self.operator = operator  # STOP / ARM / teleop from the live view or the terminal
+        self._op: OperatorDecision | None = None  # this step's
+        self._teleop_cleared = False  # this step: teleop passed every safety rule
 
     # ------------------------------------------------------------------ run
     def request_stop(self) -> None:
@@ -220,6 +228,12 @@ class ControlLoop:
             self.events["speed_limit"] += 1
             self._hold(t, f"speed {est.nu[0]:.2f} m/s over the {cfg.max_speed_m_s:.2f} m/s limit")
             return False
+        op = self._op
+        if op is not None and op.mode is not OperatorMode.AUTO:
+            teleop = op.mode is OperatorMode.TELEOP
+            self._hold(t, f"teleop ({op.source})" if teleop else f"operator stop ({op.source})")
+            self._teleop_cleared = teleop  # the controller waits; the operator drives (in _step)
+            return False
         if self._holding:
             good = self.accepted_in_a_row() if self.accepted_in_a_row else cfg.resume_after_frames
             if good < cfg.resume_after_frames:
@@ -245,6 +259,11 @@ class ControlLoop:
         torque, requested = (0.0, 0.0), (math.nan, math.nan)
         s, k_hat = list(_NAN3), list(_NAN3)
         saturated = False
+        self._op = op = self.operator.take() if self.operator is not None else None
+        for msg in op.events if op is not None else ():
+            self.run_log.event(t, msg)
+            log.info("t=%.2f s: %s", t, msg)
+        self._teleop_cleared = False
         moving = self._may_move(t, est, telemetry)
         # the reference waits while motion is held, so the robot resumes where it stopped
         if moving and self._last_t is not None:
@@ -260,6 +279,11 @@ class ControlLoop:
                 requested = out.torque_nm
             s[: len(out.sliding_variable)] = out.sliding_variable.tolist()
             k_hat[: len(out.switching_gain)] = out.switching_gain.tolist()
+        elif self._teleop_cleared and op is not None:
+            # the operator's ν = [v, ω] as a wheel-speed request: the same actuation as a controller's
+            request = wheel_speeds(np.array([op.v_m_s, op.w_rad_s]), self.geometry)
+            act = self.actuation.command(ControlOutput(None, request), wheel_speeds(est.nu, self.geometry))
+            duty, torque, saturated = act.duty, act.torque_nm, act.saturated
         self.link.send_duty(duty)
         self.estimator.command_sent(t + t0, np.array([duty.right, duty.left]))
         # host latency: from the frame's arrival (or the tick) to the command written
@@ -283,7 +307,8 @@ class ControlLoop:
                duty.right, duty.left, float(saturated), float(est.valid),
                float(telemetry is None or telemetry.state == FirmwareState.ARMED), latency_ms, float(moving),
                telemetry.battery_v if telemetry is not None else math.nan, host_ms,
-               (self.clock.now_s() - telemetry.receive_time_s) * 1e3 if telemetry is not None else math.nan]
+               (self.clock.now_s() - telemetry.receive_time_s) * 1e3 if telemetry is not None else math.nan,
+               float(op.driver) if self._teleop_cleared and op is not None else 0.0]
         self._rows.extend(row)
         self.run_log.step(row)
         if self.step_observers:

@@ -30,6 +30,7 @@ STEP_COLUMNS = (
     "battery_v",  # from the firmware's telemetry (NaN without one): the torque → PWM map uses it
     "host_ms",  # wall time from the frame's arrival (or the tick) to the command written
     "telemetry_age_ms",  # how old the newest telemetry was at this step (NaN: none): the link-lost rule reads it
+    "driver",  # who drove: 0 the controller (or nobody, while held), 1 teleop from the browser, 2 from the terminal
 )
 
 

@@ -19,7 +19,8 @@ log = logging.getLogger(__name__)
 
 
 def attach_view(spec: str, ends, loop, trajectory, duration_s: float,  # noqa: ANN001
-                scenario: str | None = None) -> Callable[[], None]:
+                scenario: str | None = None, control=None) -> Callable[[], None]:  # noqa: ANN001
+    """``control``: the run's :class:`host.operator.OperatorCommands` for ``--view-control``."""
     from host.view import (CameraAnnotator, CameraAnnotatorConfig, TopDownConfig, TopDownRenderer, ViewConfig,
                            ViewPublisher, ViewServer, is_loopback, reference_path)
 
@@ -39,25 +40,36 @@ def attach_view(spec: str, ends, loop, trajectory, duration_s: float,  # noqa: A
     info = {"run_dir": str(loop.run_log.folder), "scenario": scenario, "controller": loop.controller.name,
             "feedback": "vision" if ends.feed is not None else "state",
             "where": "sim" if ends.world is not None else "bench", "duration_s": duration_s}
-    server = ViewServer(publisher, renderer, config, info)
+    server = ViewServer(publisher, renderer, config, info, control=control)
     try:
         url = server.start()
     except OSError as exc:
         raise _cannot_listen(host, port, exc) from None
     loop.step_observers.append(publisher.on_step)
-    print(f"live view: {url}", file=sys.stderr, flush=True)
+    print(f"live view: {server.control_url}", file=sys.stderr, flush=True)
+    if control is not None:
+        print("live view: the controls are on (ARM, STOP = Space, arrows/WASD drive): whoever has this URL "
+              "can drive the robot", file=sys.stderr, flush=True)
     if not is_loopback(host):
-        print(f"live view: listening on {host}, not only this machine: there is no authentication, "
-              "anyone who can reach the port can watch", file=sys.stderr, flush=True)
+        print(f"live view: listening on {host}, not only this machine: anyone who can reach the port can watch"
+              + (", and drive with the URL's token (sent in clear)" if control is not None else ""),
+              file=sys.stderr, flush=True)
     return server.close
 
 
-def check_view_address(spec: str) -> None:
+def check_view_address(spec: str, control: bool = False, allow_remote_control: bool = False) -> None:
     """Fail before anything is composed (on the bench: before the robot is armed) when the
-    view's address is malformed or taken; ``attach_view`` binds it for real later."""
+    view's address is malformed or taken, or the controls would be reachable from elsewhere
+    without ``--allow-remote-control``; ``attach_view`` binds it for real later."""
     import socket
 
+    from host.view import is_loopback
+
     host, port = _parse(spec)
+    if control and not is_loopback(host) and not allow_remote_control:
+        raise CliError(f"--view-control on {host} would let anyone on the network who gets the URL drive the "
+                       f"robot: keep --view on 127.0.0.1 (watch from elsewhere through 'ssh -L {port or 8765}:127.0.0.1:"
+                       f"{port or 8765}'), or add --allow-remote-control")
     if port == 0:
         return
     family = socket.AF_INET6 if ":" in host else socket.AF_INET

@@ -46,6 +46,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
                    help="serve the live view (annotated camera, traces) on HOST (default 127.0.0.1), PORT")
+    p.add_argument("--view-control", action="store_true",
+                   help="with --view: the page gets ARM, STOP (also Space) and teleop (arrows/WASD, a joystick); "
+                        "the URL printed carries the token it needs")
+    p.add_argument("--allow-remote-control", action="store_true",
+                   help="let --view-control listen beyond localhost (anyone with the URL can drive)")
+    p.add_argument("--no-keys", action="store_true",
+                   help="do not read the terminal's keys (on a tty: Space = STOP, a = ARM, arrows = drive)")
     p.add_argument("--speed", type=float, metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
@@ -61,14 +68,21 @@ def _sigterm_as_interrupt() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _confirm_with(args: argparse.Namespace):
-    """Ask on the terminal, or answer yes for ``--yes``; without a terminal, no."""
+def _confirm_with(args: argparse.Namespace, operator=None, keys=None):  # noqa: ANN001
+    """Ask on the terminal, or answer yes for ``--yes``; without a terminal, no. With an operator
+    (``--view-control`` or the terminal's keys), a fresh ARM answers yes; while the keys are read
+    the terminal cannot be asked, so it says which key to press instead."""
     import signal
     import sys
 
     def confirm(question: str) -> bool:
         if args.yes:
             return True
+        if operator is not None and operator.consume_arm_consent():
+            return True
+        if keys is not None and keys.active:
+            keys.hint(f"{question} press a (or ARM in the live view)")
+            return False
         if not sys.stdin.isatty():
             print(f"{question} [no terminal to ask: pass --yes to arm]", file=sys.stderr)
             return False
@@ -204,10 +218,13 @@ def _run(args: argparse.Namespace) -> int:
     spec = resolve_spec(args)
     if args.record and spec.feedback != "vision":
         raise CliError("--record saves camera frames: state feedback has none (add --feedback vision)")
+    if (args.view_control or args.allow_remote_control) and not args.view:
+        raise CliError("--view-control adds the controls to the live view: give --view [HOST:]PORT too")
     if args.view:
         from host.cli.live_view import check_view_address
 
-        check_view_address(args.view)  # before the robot is armed
+        check_view_address(args.view, args.view_control, args.allow_remote_control)  # before the robot is armed
+    operator, keys = _operator_for(args, spec)
     if args.sim:
         speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
         if speed < 0:
@@ -216,23 +233,45 @@ def _run(args: argparse.Namespace) -> int:
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
         ends = compose_bench(args.camera, args.port, args.calibration, spec.scenario, spec.profile, spec.gains,
-                             spec.host_actuator, _confirm_with(args))
+                             spec.host_actuator, _confirm_with(args, operator, keys))
 
     folder = Path(args.log) if args.log else None
     try:
         # progress in the sim only: on the bench it would mix with the arming prompts
-        summary, folder = drive(spec, ends, folder, lambda loop, folder: _attach_observers(args, ends, loop, folder, spec),
-                                progress_label="host run" if args.sim and not args.quiet else None)
+        summary, folder = drive(spec, ends, folder,
+                                lambda loop, folder: _attach_observers(args, ends, loop, folder, spec, operator, keys),
+                                progress_label="host run" if args.sim and not args.quiet else None, operator=operator)
     finally:
         ends.close()  # STOP to the firmware, cameras released, whatever happened above
     _print_summary(args, summary, folder)
     return 0
 
 
-def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label: str | None = None):  # noqa: ANN001
+def _operator_for(args: argparse.Namespace, spec: RunSpec):
+    """(operator commands, terminal keys) for this run: the mailbox exists when the page has
+    controls or the terminal's keys are read (stdin a terminal, no --no-keys); else (None, None)."""
+    import sys
+
+    from host.operator import OperatorCommands, TeleopLimits
+
+    on_tty = not args.no_keys and sys.stdin is not None and sys.stdin.isatty()
+    if not (args.view_control or on_tty):
+        return None, None
+    operator = OperatorCommands(TeleopLimits().within(spec.scenario.max_speed_m_s or 1e9))
+    keys = None
+    if on_tty:
+        from host.cli.keys import TerminalKeys
+
+        keys = TerminalKeys(operator, sys.stdin.fileno())
+    return operator, keys
+
+
+def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label: str | None = None,  # noqa: ANN001
+          operator=None):  # noqa: ANN001
     """Run the loop of ``spec`` on composed ``ends``; returns (summary, run folder).
 
-    ``attach(loop, folder)`` hooks observers on (recorder, live view) and returns their closers."""
+    ``attach(loop, folder)`` hooks observers on (recorder, live view) and returns their closers;
+    ``operator`` (:class:`host.operator.OperatorCommands`) takes STOP / ARM / teleop."""
     from host.actuation import Actuation
     from host.control import make_controller
     from host.loop import ControlLoop, LoopConfig
@@ -257,7 +296,7 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
                        Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,
                        truth_fn=ends.truth_fn, capture_time_fn=ends.capture_time_fn,
                        rearm=ends.rearm, accepted_in_a_row=ends.accepted_in_a_row,
-                       arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn)
+                       arrival_wall_fn=ends.arrival_wall_fn, measured_fn=ends.measured_fn, operator=operator)
     attached = attach(loop, folder) if attach else []  # (closes its own part if it fails)
     if progress_label:
         from host.cli.progress import Progress
@@ -274,6 +313,8 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
             close_each(attached)
     summary = {"controller": spec.controller, "scenario": scenario.name, "feedback": spec.feedback,
                "period_s": period, **summary, **ends.summary_extras(), "run_dir": str(folder)}
+    if operator is not None:
+        summary["operator"] = dict(operator.counts)
     if summary.get("frames") and summary.get("duration_s"):
         summary["camera_fps_measured"] = summary["frames"] / summary["duration_s"]
     warnings = timing_warnings(summary, period)
@@ -304,11 +345,15 @@ def attach_snapshot(ends, loop, folder: Path) -> list:  # noqa: ANN001
     return []
 
 
-def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec) -> list:  # noqa: ANN001
-    """Recorder and live view: they watch the frames and the steps; returns their closers."""
+def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec,  # noqa: ANN001
+                      operator=None, keys=None) -> list:  # noqa: ANN001
+    """Recorder, live view and the terminal's keys; returns their closers."""
     closers = attach_snapshot(ends, loop, folder)
     try:
-        _attach_recorder_and_view(args, ends, loop, folder, spec, closers)
+        _attach_recorder_and_view(args, ends, loop, folder, spec, closers, operator if args.view_control else None)
+        if keys is not None:
+            keys.start()
+            closers.append(keys.close)
     except BaseException:
         close_each(closers)
         raise
@@ -316,7 +361,7 @@ def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: 
 
 
 def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path, spec: RunSpec,  # noqa: ANN001
-                              closers: list) -> None:
+                              closers: list, control=None) -> None:  # noqa: ANN001
     if args.record:
         from host.recording import Recorder
 
@@ -337,7 +382,7 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
         from host.trajectory import Trajectory
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
-                                   spec.scenario.name))
+                                   spec.scenario.name, control=control))
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:

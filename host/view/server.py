@@ -6,6 +6,9 @@ Endpoints (``docs/view.md``)::
     /stream.mjpg    multipart/x-mixed-replace JPEG stream of the annotated camera (or the map)
     /snapshot.jpg   one annotated picture, rendered on request
     /state.json     the newest numbers and the trace samples after ``?since=SEQ``
+    POST /control/stop | arm | teleop | release
+                    with ``--view-control`` only: the operator's commands (host.operator),
+                    each with the run's token in ``X-Control-Token``, from this origin only
 
 Threads: each connection gets its own daemon thread, at most ``max_connections`` at a time
 (one more is answered 503 at once, from the accepting thread), and one encoder thread draws
@@ -23,12 +26,14 @@ page cannot read the view; only GET (and POST for the control endpoints) is serv
 
 from __future__ import annotations
 
+import hmac
 import io
 import ipaddress
 import json
 import re
 import logging
 import math
+import secrets
 import socket
 import threading
 import time
@@ -38,6 +43,7 @@ from importlib import resources
 from typing import Any, Mapping
 from urllib.parse import parse_qs, urlsplit
 
+from host.operator import OperatorCommands, Refused
 from host.view.publisher import ViewPublisher, row_status
 from host.view.render import Renderer, encode_jpeg
 
@@ -154,8 +160,13 @@ class ViewServer:
     """Serves a :class:`ViewPublisher`'s newest state, drawn by a :class:`Renderer`."""
 
     def __init__(self, publisher: ViewPublisher, renderer: Renderer, config: ViewConfig | None = None,
-                 info: Mapping[str, Any] | None = None) -> None:
+                 info: Mapping[str, Any] | None = None, control: OperatorCommands | None = None) -> None:
         self.publisher = publisher
+        self.control = control  # None: read-only (no POST endpoint exists)
+        # the controls' secret: in the URL's fragment (#token=), which a browser never sends
+        # (no server log, no Referer); the page sends it back in a header that a cross-site
+        # form cannot set
+        self.token = secrets.token_urlsafe(18) if control is not None else ""
         self.renderer = renderer
         self.config = config or ViewConfig()
         self.info = dict(info or {})  # run description shown on the page (scenario, controller, ...)
@@ -206,6 +217,11 @@ class ViewServer:
         if ":" in host:
             host = f"[{host}]"
         return f"http://{host}:{self.port}/"
+
+    @property
+    def control_url(self) -> str:
+        """The URL to open: with the controls' token when they are on."""
+        return f"{self.url}#token={self.token}" if self.control is not None else self.url
 
     def close(self) -> None:
         """Stop serving: the encoder and every client thread end; idempotent."""
@@ -262,6 +278,7 @@ class ViewServer:
             },
             "stream": stream,
             "poll_ms": self.config.poll_ms,
+            "control": self.control.snapshot() if self.control is not None else None,
         }
 
     # ----------------------------------------------------------------- encoder
@@ -449,6 +466,8 @@ class _Handler(BaseHTTPRequestHandler):
             self.wfile.flush()
         except _Refused as r:
             self._refuse(r)
+        except _ClientGone:
+            pass
         except (BrokenPipeError, ConnectionResetError, TimeoutError, OSError) as exc:
             log.debug("live view client %s went away: %s", self.address_string(), exc)
 
@@ -533,11 +552,80 @@ class _Handler(BaseHTTPRequestHandler):
             self._stream()
         elif url.path == "/favicon.ico":
             self._send(204, "image/x-icon", b"")
+        elif url.path.startswith("/control/"):
+            raise _Refused(405, "the controls take POST only (the page's buttons send it)")
         else:
             raise _Refused(404, "not found: try / , /stream.mjpg, /snapshot.jpg, /state.json")
 
     def _post(self) -> None:
-        raise _Refused(405, "the view is read-only: POST is for the controls (host run --view-control)")
+        view = self.view
+        path = urlsplit(self.path).path
+        if not path.startswith("/control/"):
+            raise _Refused(405, "the view is read-only: POST is for /control/... (host run --view-control)")
+        ops = view.control
+        if ops is None:
+            raise _Refused(404, "the controls are off: start the run with --view-control")
+        action = path[len("/control/"):]
+        if action not in ("stop", "arm", "teleop", "release"):
+            raise _Refused(404, "no such control: stop, arm, teleop, release")
+        origin = self.headers.get("Origin")
+        if origin is not None and not _same_origin(origin, self.headers.get("Host", "")):
+            raise _Refused(403, f"Origin '{origin[:80]}' is not this page: the controls answer their own page only")
+        given = (self.headers.get("X-Control-Token") or "").encode("latin-1", "replace")
+        if not hmac.compare_digest(given, view.token.encode()):
+            raise _Refused(403, "no or wrong control token: open the URL the run printed (it ends in #token=...)")
+        body = self._json_body()
+        if action == "stop":
+            ops.stop("browser")
+        elif action == "arm":
+            ops.arm("browser")
+        elif action == "release":
+            why = body.get("why")
+            ops.release("browser", {"blur": "page lost focus", "hidden": "page hidden"}.get(why, "released"))
+        else:
+            try:
+                forward, turn = float(body.get("forward", 0.0)), float(body.get("turn", 0.0))
+                ops.teleop(forward, turn, "browser")
+            except (TypeError, ValueError):
+                raise _Refused(400, 'teleop takes {"forward": F, "turn": T}, numbers in [-1, 1]') from None
+            except Refused as exc:
+                raise _Refused(409, str(exc)) from None
+        # the steps the loop had logged when this arrived: the command applies from the next one
+        answer = {"ok": True, "steps": view.publisher.steps_seen, **ops.snapshot()}
+        self._send(200, "application/json", json.dumps(answer, separators=(",", ":")).encode())
+
+    def _json_body(self, limit: int = 1024) -> dict:
+        """A small JSON object (or nothing): read under the same deadline as the head."""
+        try:
+            length = int(self.headers.get("Content-Length") or 0)
+        except ValueError:
+            raise _Refused(400, "Content-Length is not a number") from None
+        if not 0 <= length <= limit:
+            raise _Refused(413, f"a control request's body is at most {limit} bytes")
+        data = bytearray(self._body_start[:length])
+        deadline = time.monotonic() + self.view.config.request_timeout_s
+        while len(data) < length:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _Refused(408, "request body not complete in time")
+            self.connection.settimeout(left)
+            try:
+                chunk = self.connection.recv(length - len(data))
+            except TimeoutError:
+                raise _Refused(408, "request body not complete in time") from None
+            if not chunk:
+                raise _ClientGone
+            data += chunk
+        self.connection.settimeout(self.view.config.send_timeout_s)
+        if not data.strip():
+            return {}
+        try:
+            value = json.loads(data)
+        except (ValueError, UnicodeDecodeError):
+            raise _Refused(400, "the body is not JSON") from None
+        if not isinstance(value, dict):
+            raise _Refused(400, "the body is not a JSON object")
+        return value
 
     def _send(self, status: int, content_type: str, body: bytes, headers: Mapping[str, str] | None = None) -> None:
         self.send_response(status)
@@ -571,6 +659,12 @@ class _Handler(BaseHTTPRequestHandler):
                 view._frame_sent()
         finally:
             view._stream_ended()
+
+
+def _same_origin(origin: str, host_header: str) -> bool:
+    """A browser's Origin names the page that sent the request: it must be this server."""
+    url = urlsplit(origin.strip())
+    return url.scheme == "http" and bool(url.netloc) and url.netloc.lower() == host_header.strip().lower()
 
 
 def _head_end(buf: bytearray) -> int:

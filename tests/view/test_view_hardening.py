@@ -115,6 +115,11 @@ def test_6_mb_of_headers_is_refused_without_reading_them_all(view):
                 s.settimeout(10)
         except (BrokenPipeError, ConnectionResetError):
             pass
+        try:  # the rest of the answer (its body may come in a second segment)
+            while answer and (chunk := s.recv(65536)):
+                answer += chunk
+        except (OSError, TimeoutError):
+            pass
     assert answer, f"no answer after {sent} bytes of headers"
     assert _status(answer) == 431 and b"bytes" in answer, answer[:200]
     assert sent < 1_000_000
