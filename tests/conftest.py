@@ -13,8 +13,9 @@ def host_cli():
     """Run the real `host` command (as a user would) and return the CompletedProcess."""
 
     def run(*argv: str, timeout: float = 600) -> subprocess.CompletedProcess:
+        # stdin: not the developer's terminal (a run on a tty reads its keys: tests/test_terminal_keys.py)
         return subprocess.run([sys.executable, "-m", "host.cli", *argv], capture_output=True,
-                              text=True, cwd=REPO, timeout=timeout)
+                              text=True, cwd=REPO, timeout=timeout, stdin=subprocess.DEVNULL)
 
     return run
 

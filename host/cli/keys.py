@@ -99,12 +99,12 @@ class TerminalKeys:
             c = buf[i:i + 1]
             if c == b"\x1b":
                 seq = buf[i:i + 3]
+                if len(seq) > 1 and seq[1:2] not in (b"[", b"O"):  # a lone Escape: skip it alone
+                    i += 1
+                    continue
                 if len(seq) < 3:
                     self._pending = buf[i:]  # the rest of an arrow comes with the next read
                     return
-                if seq[1:2] not in (b"[", b"O"):  # a lone Escape: skip it alone
-                    i += 1
-                    continue
                 if seq[2:3] in ARROWS:  # ESC [ A (normal mode) or ESC O A (application mode)
                     self._drive(*ARROWS[seq[2:3]])
                 i += 3

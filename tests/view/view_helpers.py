@@ -43,7 +43,8 @@ def start_view_run(*argv: str, log_dir: Path, timeout_s: float = 120.0) -> ViewR
 def start_with_view(host_argv: list[str], timeout_s: float = 120.0) -> ViewRun:
     """``host <host_argv> --view 127.0.0.1:0 --json``, once it has printed its URL."""
     cmd = [sys.executable, "-m", "host.cli", *host_argv, "--view", "127.0.0.1:0", "--json"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
     lines: list[str] = []
     found = threading.Event()
     url: list[str] = []
