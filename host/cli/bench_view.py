@@ -6,6 +6,10 @@ it goes (``--speed 0``) in a subprocess, alternately without the view and with `
 ``/state.json`` like the page does. Alternating runs share the machine's noise; the result
 is the medians of each kind and their ratio. The client's frame rate is on the wall clock:
 the encoder is capped (15 fps by default), so at 20× real time it sees one camera frame in ~40.
+
+``--control``: the view runs also have ``--view-control`` and the client sends ARM every 80 ms
+(the page's rate while a key is held: the control endpoint, its checks and the mailbox under
+load) — ARM, so the controller keeps driving and both kinds do the same work in the loop.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.error
 import urllib.request
 from dataclasses import dataclass
 
@@ -26,6 +31,8 @@ from dataclasses import dataclass
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
     p.add_argument("--repeats", type=int, default=3, help="runs of each kind, alternating; medians are reported")
+    p.add_argument("--control", action="store_true",
+                   help="with the controls on (--view-control) and the client posting ARM every 80 ms")
 
 
 @dataclass
@@ -34,12 +41,15 @@ class _ClientStats:
     jpeg_bytes: int = 0
     polls: int = 0
     samples: int = 0
+    control_posts: int = 0
+    control_refused: int = 0
     connected_at: float | None = None
     ended_at: float | None = None
 
 
-def _watch(url: str, stats: _ClientStats, stop: threading.Event) -> list[threading.Thread]:
-    """A browser's load: the MJPEG stream read as it comes, /state.json polled every 250 ms."""
+def _watch(url: str, stats: _ClientStats, stop: threading.Event, token: str | None = None) -> list[threading.Thread]:
+    """A browser's load: the MJPEG stream read as it comes, /state.json polled every 250 ms
+    (and, with a token, a control command every 80 ms)."""
 
     def stream() -> None:
         try:
@@ -71,20 +81,34 @@ def _watch(url: str, stats: _ClientStats, stop: threading.Event) -> list[threadi
                 break
             stop.wait(0.25)
 
-    threads = [threading.Thread(target=f, daemon=True) for f in (stream, poll)]
+    def control() -> None:
+        while not stop.is_set():
+            req = urllib.request.Request(url + "control/arm", data=b"{}", method="POST",
+                                         headers={"X-Control-Token": token or "", "Content-Type": "application/json"})
+            try:
+                with urllib.request.urlopen(req, timeout=30) as r:
+                    r.read()
+                stats.control_posts += 1
+            except urllib.error.HTTPError:
+                stats.control_refused += 1
+            except OSError:
+                break
+            stop.wait(0.08)
+
+    threads = [threading.Thread(target=f, daemon=True) for f in ((stream, poll, control) if token else (stream, poll))]
     for t in threads:
         t.start()
     return threads
 
 
-def _one_run(duration: float, view: bool) -> tuple[dict, _ClientStats | None]:
+def _one_run(duration: float, view: bool, control: bool = False) -> tuple[dict, _ClientStats | None]:
     from host.cli import CliError
 
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "host.cli", "run", "--sim", "--scenario", "bench", "--feedback", "vision",
                 "--duration", str(duration), "--speed", "0", "--json", "--log", f"{tmp}/run"]
         if view:
-            argv += ["--view", "127.0.0.1:0"]
+            argv += ["--view", "127.0.0.1:0"] + (["--view-control"] if control else [])
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         stats, stop, threads, err_lines = _ClientStats(), threading.Event(), [], []
 
@@ -94,7 +118,9 @@ def _one_run(duration: float, view: bool) -> tuple[dict, _ClientStats | None]:
                 err_lines.append(line)
                 m = re.search(r"live view: (http://\S+)", line)
                 if view and m and not threads:
-                    threads.extend(_watch(m.group(1), stats, stop))
+                    base, _, fragment = m.group(1).partition("#")  # --view-control: #token=...
+                    token = fragment[len("token="):] if fragment.startswith("token=") else None
+                    threads.extend(_watch(base, stats, stop, token))
 
         reader = threading.Thread(target=read_stderr, daemon=True)
         reader.start()
@@ -117,7 +143,7 @@ def run(args: argparse.Namespace) -> dict:
     viewed: list[tuple[dict, _ClientStats]] = []
     for _ in range(max(1, args.repeats)):  # alternate, so both kinds see the same machine load
         plain.append(_one_run(args.duration, view=False)[0])
-        summary, stats = _one_run(args.duration, view=True)
+        summary, stats = _one_run(args.duration, view=True, control=getattr(args, "control", False))
         viewed.append((summary, stats))  # type: ignore[arg-type]
     med = lambda runs, key: statistics.median(r[key] for r in runs)  # noqa: E731
     view_runs = [s for s, _ in viewed]
@@ -139,6 +165,9 @@ def run(args: argparse.Namespace) -> dict:
         "client_kb_per_frame": round(sum(c.jpeg_bytes for _, c in viewed) / max(1, sum(c.frames for _, c in viewed))
                                      / 1024, 1),
         "client_trace_samples": [c.samples for _, c in viewed],
+        "control": bool(getattr(args, "control", False)),
+        "client_control_posts": [c.control_posts for _, c in viewed],
+        "client_control_refused": [c.control_refused for _, c in viewed],
         "duration_s": args.duration,
         "goals": {"realtime_factor_ratio": ">= 0.8", "host_ms_p99_view": "<= 3"},
     }
