@@ -26,7 +26,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     where.add_argument("--sim", action="store_true", help="software camera and simulated robot")
     where.add_argument("--camera", help="bench camera: device index, video file, image folder or URL")
     where.add_argument("--port", help="bench link: serial device or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--scenario", default="bench", help="scenario name or .yaml path (default: bench)")
+    from host.cli.bench_options import add_bench_option
+
+    add_bench_option(where)
+    p.add_argument("--scenario", help="scenario name or .yaml path (default: bench)")
     p.add_argument("--controller", help="tde-asmc | tde-smc | literal | kinematic (default: the scenario's)")
     p.add_argument("--feedback", choices=("state", "vision"), help="sim only: true state or camera+tracker")
     p.add_argument("--gains", help="gains name or .yaml path (default: the scenario's)")
@@ -37,8 +40,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
     p.add_argument("--yes", action="store_true", help="arm (and re-arm) without asking (bench)")
-    p.add_argument("--calibration", default=".", metavar="DIR",
-                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml]")
+    p.add_argument("--calibration", metavar="DIR",
+                   help="bench: folder with camera.yaml, floor.yaml, markers.yaml [, motor.yaml, capture.yaml] "
+                        "(default: .)")
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
                    help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
@@ -53,6 +57,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="let --view-control listen beyond localhost (anyone with the URL can drive)")
     p.add_argument("--no-keys", action="store_true",
                    help="do not read the terminal's keys (on a tty: Space = STOP, a = ARM, arrows = drive)")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run to Foxglove over its WebSocket protocol on HOST (default 127.0.0.1), PORT "
+                        "(docs/foxglove.md)")
     p.add_argument("--speed", type=float, metavar="FACTOR",
                    help="sim only: times real time (1 = real time, the default with --view; 0 = as fast as it goes)")
     return p
@@ -125,8 +132,19 @@ class _StopOnSignals:
             signal.signal(s, handler)
 
 
+# bench.yaml key → host run option (host/bench_profile.py)
+BENCH_OPTIONS = {"camera": "camera", "port": "port", "baud": "baud", "calibration": "calibration",
+                 "motor": "motor", "scenario": "scenario", "controller": "controller", "view": "view",
+                 "foxglove": "foxglove"}
+
+
 def run(args: argparse.Namespace) -> int:
+    from host.cli.bench_options import apply_bench
+
     _sigterm_as_interrupt()
+    if args.bench and args.sim:
+        raise CliError("--bench is the bench's profile: drop --sim (or --bench)")
+    apply_bench(args, BENCH_OPTIONS, {"scenario": "bench", "calibration": "."})
     if args.sim:
         if args.camera or args.port:
             raise CliError("--sim replaces --camera and --port: give one or the other")
@@ -224,9 +242,13 @@ def _run(args: argparse.Namespace) -> int:
         from host.cli.live_view import check_view_address
 
         check_view_address(args.view, args.view_control, args.allow_remote_control)  # before the robot is armed
+    if args.foxglove:
+        from host.cli.foxglove_live import check_address
+
+        check_address(args.foxglove)
     operator, keys = _operator_for(args, spec)
     if args.sim:
-        speed = args.speed if args.speed is not None else (1.0 if args.view else 0.0)
+        speed = args.speed if args.speed is not None else (1.0 if args.view or args.foxglove else 0.0)
         if speed < 0:
             raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
@@ -384,6 +406,11 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name, control=control))
+    if args.foxglove:
+        from host.cli.foxglove_live import attach_foxglove
+        from host.trajectory import Trajectory
+
+        closers.append(attach_foxglove(args.foxglove, ends, loop, Trajectory(spec.trajectory)))
 
 
 def _print_summary(args: argparse.Namespace, summary: dict, folder: Path) -> None:
