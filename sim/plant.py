@@ -44,6 +44,54 @@ class PaperDisturbance:
         return (f, f, 0.0)
 
 
+# RK4 on ν̇ = −λ ν is accurate to 0.05 % per step at hλ = 0.5 (and unstable beyond 2.8)
+STIFFNESS_STEP = 0.5
+
+
+def stable_step_s(profile: RobotProfile) -> float:
+    """The longest RK4 step that resolves the drive's fastest mode, h λ_max ≤ 0.5.
+
+    Near standstill the smoothed Coulomb term is a viscous one of slope 20 c (plus the viscous
+    friction and, for a DC motor, the back-EMF damping η k_e²/R), per wheel. In ν that gives
+    λ_v = 2 slope / (r² m) and λ_ω = 2 slope L² / (r² (I − m d²)). A longer step than this
+    leaves ω at a false equilibrium (RK4's amplification factor reaches −1) instead of at rest.
+    """
+    g, f = profile.geometry, profile.friction
+    slope = f.viscous_nm_s_per_rad + 20.0 * f.coulomb_nm
+    m = profile.actuator.motor if profile.actuator.kind == "dc_motor" else None
+    if m is not None:
+        slope += m.gear_efficiency * m.back_emf_v_s_per_rad ** 2 / m.resistance_ohm
+    r2 = g.wheel_radius_m ** 2
+    lam = max(2 * slope / (r2 * g.mass_kg),
+              2 * slope * g.half_track_m ** 2 / (r2 * (g.inertia_kg_m2 - g.mass_kg * g.com_offset_m ** 2)))
+    return STIFFNESS_STEP / lam if lam > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class ShapedDisturbance:
+    """A test disturbance on x and y (and a moment), for robustness sweeps: ``square`` (±A,
+    period 2π/rate), ``step`` (A from ``start_s`` on) or ``pulse`` (A for ``width_s`` every 2π/rate)."""
+
+    kind: str
+    amplitude_n: float = 6.0
+    rate_rad_s: float = 1.0
+    start_s: float = 0.0
+    width_s: float = 0.2
+    moment_nm: float = 0.0
+
+    def __call__(self, t_s: float, q: np.ndarray) -> tuple[float, float, float]:
+        a, period = self.amplitude_n, 2 * math.pi / self.rate_rad_s
+        if t_s < self.start_s:
+            return (0.0, 0.0, 0.0)
+        if self.kind == "square":
+            f = a if math.sin(self.rate_rad_s * t_s) >= 0 else -a
+        elif self.kind == "step":
+            f = a
+        else:  # pulse
+            f = a if (t_s - self.start_s) % period < self.width_s else 0.0
+        return (f, f, self.moment_nm * (f / a if a else 1.0))
+
+
 class Plant:
     """Ground truth of the simulated robot."""
 
@@ -73,6 +121,7 @@ class Plant:
             maxlen=max(16, int(history_s / max_step_s) + 2))
         self._history.append((0.0, self._x[:3]))
         self._last_torque = (0.0, 0.0)
+        self.stable_step_s = stable_step_s(profile)
         self._native = self._compiled_step() if native is not False else None
         if native and self._native is None:
             raise RuntimeError("the compiled plant step is not available (build it with 'make setup') "
@@ -173,30 +222,40 @@ class Plant:
         return np.array(r[:3]), np.array(r[3:5]), np.array(tau)
 
     def advance(self, t_to_s: float, duty) -> None:
-        """Integrate to ``t_to_s`` with the duty held (zero-order hold): repeated RK4 steps of
-        at most ``max_step_s`` (:meth:`rk4_step`, compiled when it is built)."""
+        """Integrate to ``t_to_s`` with the duty held (zero-order hold): steps of at most
+        ``max_step_s``, each cut into as many RK4 sub-steps as the friction's stiffness needs
+        (``stable_step_s``); every sub-step is one call of :meth:`rk4_step`, compiled when built."""
         dr, dl = float(duty[0]), float(duty[1])
         t = self.t_s
         if not t < t_to_s - 1e-12:
             self._last_torque = self._wheel_torque(dr, dl, self._x[3], self._x[4])
             return
-        hist, max_step = self._history, self.max_step_s
+        hist, max_step, stable = self._history, self.max_step_s, self.stable_step_s
         if self._native is not None:
             step, params, state, torque, unpack = self._native
             state[0:5] = self._x
             while t < t_to_s - 1e-12:
                 h = min(max_step, t_to_s - t)
-                step(params, state, t, h, dr, dl, torque)
+                n = max(1, math.ceil(h / stable - 1e-9))
+                hs = h / n
+                step(params, state, t, hs, dr, dl, torque)
+                tau = (torque[0], torque[1])  # the torques at the step's start
+                for i in range(1, n):
+                    step(params, state, t + i * hs, hs, dr, dl, torque)
                 t += h
                 x = unpack(state, 5)
                 hist.append((t, (x[0], x[1], x[2])))
             self._x = tuple(x)
-            self._last_torque = (torque[0], torque[1])
+            self._last_torque = tau
         else:
             x = self._x
             while t < t_to_s - 1e-12:
                 h = min(max_step, t_to_s - t)
-                x, tau = self.rk4_step(x, t, h, dr, dl)
+                n = max(1, math.ceil(h / stable - 1e-9))
+                hs = h / n
+                x, tau = self.rk4_step(x, t, hs, dr, dl)
+                for i in range(1, n):
+                    x, _ = self.rk4_step(x, t + i * hs, hs, dr, dl)
                 t += h
                 hist.append((t, x[:3]))
             self._x = x

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -88,7 +88,7 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
     described: dict[str, Any] = {"world": world_cfg, "link": described_link,
                                  "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}
     ends = LoopEnds(clock, FixedRatePacer(clock, period_s),
-                    StateFeedbackEstimator(world.true_state, profile.geometry.com_offset_m), link,
+                    StateFeedbackEstimator(world.measured_state, profile.geometry.com_offset_m), link,
                     truth_fn=world.plant.pose_at, rearm=rearm, described=described, world=world,
                     closers=closers)
     if feedback == "vision":
@@ -179,11 +179,20 @@ def _at_time(clock, t_s: float, action: Callable[[], None]) -> None:
 def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfile, gains: GainSet,
                          clock, world, seed: int, faults, host_actuator: Actuator) -> None:
     from host.vision.localiser import Localiser
-    from sim.camera import SoftwareCamera, load_software_camera_config
+    from sim.camera import SoftwareCamera, load_software_camera_config, webcam_faults, with_webcam_faults
     from sim.faults import FaultyCamera
 
     cam_path = scenario.sim.get("camera")
     cam_cfg = load_software_camera_config(Path(cam_path) if cam_path else None)
+    webcam = scenario.sim.get("webcam")  # a real webcam's faults (sim/camera.py WebcamFaults)
+    if webcam:
+        from host.cli import CliError
+
+        try:
+            cam_cfg = with_webcam_faults(cam_cfg, webcam_faults(webcam), webcam.get("exposure_s"),
+                                         webcam.get("drop_probability"))
+        except (TypeError, ValueError) as exc:
+            raise CliError(f"scenario '{scenario.name}': {exc}") from None
     robot = cam_cfg.markers.robots[0].name
     camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed)
     if faults:
@@ -197,7 +206,8 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
                                 "noise_sigma_dn": cam_cfg.noise_sigma_dn, "jpeg_quality": cam_cfg.jpeg_quality,
                                 "drop_probability": cam_cfg.drop_probability,
-                                "distractors": len(cam_cfg.distractors)}
+                                "distractors": len(cam_cfg.distractors),
+                                "webcam_faults": sorted(k for k in (webcam or {}))}
     ends.closers.append(camera.close)
 
 
@@ -309,11 +319,12 @@ def _capture_config(path: Path | None):
 
 def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: Scenario,
                   profile: RobotProfile, gains: GainSet, host_actuator: Actuator,
-                  confirm: Callable[[str], bool]) -> LoopEnds:
+                  confirm: Callable[[str], bool], baud: Optional[int] = None) -> LoopEnds:
     """The bench: a camera (device, stream, or a recording replayed in real time), the
     calibration files, and the firmware on a serial port or socket:// URL.
 
     ``confirm(question)`` asks the user (or answers yes for ``--yes``): arming, re-arming.
+    ``baud``: the serial rate (the firmware's FW_BAUD; None = the link's default).
     """
     from host.clock import WallClock
     from host.interfaces import LinkError
@@ -332,7 +343,7 @@ def compose_bench(camera_spec: str, port: str, calibration_dir: str, scenario: S
         camera = RealTimeReplay(camera, clock, capture.capture_delay_s)
     closers: list[Callable[[], None]] = [camera.close]
     try:
-        link = open_link(port, LinkConfig(), clock, threaded=True)
+        link = open_link(port, LinkConfig() if baud is None else LinkConfig(baudrate=baud), clock, threaded=True)
     except BaseException:
         camera.close()
         raise
