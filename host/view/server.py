@@ -379,14 +379,21 @@ _BUSY = (b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: text/plain; charset
 
 
 class _QuietServer(ThreadingHTTPServer):
+    """Also the calibration page's server (calibration/calib_view.py), which has no ``view``:
+    then only the backlog and the quiet errors apply."""
+
     daemon_threads = True  # a client thread never keeps the process alive
     allow_reuse_address = True
-    view: ViewServer  # set on the subclass made by ViewServer.start
+    request_queue_size = 64  # the listen backlog (socketserver's default is 5)
+    view: ViewServer | None = None  # set on the subclass made by ViewServer.start
 
     def server_activate(self) -> None:
-        self.socket.listen(self.view.config.listen_backlog)  # socketserver's default is 5
+        self.socket.listen(self.view.config.listen_backlog if self.view is not None else self.request_queue_size)
 
     def process_request(self, request: Any, client_address: Any) -> None:
+        if self.view is None:
+            super().process_request(request, client_address)
+            return
         # a bounded pool: one thread per connection up to max_connections, then 503 at once
         # from this (the accepting) thread, without blocking: the answer fits the send buffer
         if not self.view._admit():
@@ -409,7 +416,8 @@ class _QuietServer(ThreadingHTTPServer):
         try:
             super().process_request_thread(request, client_address)
         finally:
-            self.view._release()
+            if self.view is not None:
+                self.view._release()
 
     def handle_error(self, request: Any, client_address: Any) -> None:
         # socketserver prints tracebacks on stderr; a view bug is one log line (the traceback at -v)
