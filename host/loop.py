@@ -152,6 +152,7 @@ class ControlLoop:
         cfg = self.config
         t0 = self.t0_s = self.clock.now_s()  # step times in the log are relative to this
         wall0 = time.perf_counter()
+        cpu0 = time.thread_time()  # the loop thread's own CPU time: what a step costs, whatever the load
         try:
             while True:
                 if self.stop_requested:  # Ctrl-C or SIGTERM, handled between steps: a step is whole
@@ -173,10 +174,12 @@ class ControlLoop:
             self.link.stop()
             self.run_log.flush()
         wall = time.perf_counter() - wall0
+        cpu = time.thread_time() - cpu0
         summary = self.metrics.summary()
         summary.update(self.timing.summary())
         summary["duration_s"] = self._last_row_t + cfg.period_s if self._last_row_t is not None else 0.0
         summary["realtime_factor"] = float(summary["duration_s"] / wall) if wall > 0 else float("inf")
+        summary["loop_cpu_s"] = cpu  # CPU time of the loop's thread (the run log's writer has its own)
         summary["stop_reason"] = self.stop_reason
         summary["safety_events"] = dict(self.events)
         budget = cfg.latency_budget_ms

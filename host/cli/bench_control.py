@@ -11,7 +11,9 @@ them (subprocesses, no progress output):
 * ``firmware_model``: ``--firmware model``: the real C firmware core behind the simulated wire.
 
 Also the controller's and the plant's step alone (µs per call, median of interleaved batches).
-Reported: median with min–max of each, the children's peak RSS, the load average.
+Reported: median with min–max of each, the children's peak RSS, the load average, and the loop
+thread's CPU time per step (`step_cpu_us`, `cpu_realtime_factor`: what the loop reaches with a core to
+itself; the wall-clock real-time factor on a shared machine is lower).
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ def _max_difference(a: dict, b: dict) -> float:
     """Largest |a − b| over the summary's numbers that do not depend on the wall clock."""
     worst = 0.0
     for key, va in a.items():
-        if key.startswith(("host_ms", "realtime", "deadlines")) or isinstance(va, bool) \
+        if key.startswith(("host_ms", "realtime", "deadlines", "loop_cpu")) or isinstance(va, bool) \
                 or not isinstance(va, (int, float)) or not isinstance(b.get(key), (int, float)):
             continue
         vb = b[key]
@@ -93,6 +95,9 @@ def run(args: argparse.Namespace) -> dict:
     micro = _micro(args.repeats)
     runs = interleaved(variants, args.duration, args.repeats)
     rtf = {name: [r.summary["realtime_factor"] for r in rs] for name, rs in runs.items()}
+    # the loop thread's CPU time per step: the step's cost whatever else the machine runs
+    cpu_us = {name: [r.summary["loop_cpu_s"] / r.summary["steps"] * 1e6 for r in rs] for name, rs in runs.items()}
+    cpu_ratio = [b / a for a, b in zip(cpu_us["compiled"], cpu_us["reference"])]
     period_us = runs["compiled"][0].summary["period_s"] * 1e6
     ratios = [a / b for a, b in zip(rtf["compiled"], rtf["reference"])]
     fast, ref = spread(rtf["compiled"]), spread(rtf["reference"])
@@ -105,6 +110,13 @@ def run(args: argparse.Namespace) -> dict:
         "speedup_vs_reference": spread(ratios)["median"], "speedup_vs_reference_runs": spread(ratios)["runs"],
         "firmware_model_realtime_factor": fw["median"], "firmware_model_realtime_factor_min": fw["min"],
         "firmware_model_realtime_factor_max": fw["max"], "firmware_model_step_us": round(period_us / fw["median"], 2),
+        "step_cpu_us": spread(cpu_us["compiled"])["median"], "step_cpu_us_runs": spread(cpu_us["compiled"])["runs"],
+        "reference_step_cpu_us": spread(cpu_us["reference"])["median"],
+        "firmware_model_step_cpu_us": spread(cpu_us["firmware_model"])["median"],
+        "cpu_speedup_vs_reference": spread(cpu_ratio)["median"], "cpu_speedup_vs_reference_runs": spread(cpu_ratio)["runs"],
+        # the real-time factor the loop reaches with a core to itself (1 / CPU per simulated second)
+        "cpu_realtime_factor": round(period_us / spread(cpu_us["compiled"])["median"], 2),
+        "firmware_model_cpu_realtime_factor": round(period_us / spread(cpu_us["firmware_model"])["median"], 2),
         "max_result_difference": _max_difference(runs["compiled"][0].summary, runs["reference"][0].summary),
         "peak_rss_mb": round(max(r.peak_rss_mb for rs in runs.values() for r in rs), 1),
         **micro,

@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> dict:
     fast = runs["compiled"]
     values = lambda key, rs=fast: [r.summary.get(key, float("nan")) for r in rs]  # noqa: E731
     rtf = spread(values("realtime_factor"))
+    cpu_s_per_s = [r.summary["loop_cpu_s"] / r.summary["duration_s"] for r in fast]  # loop thread CPU per sim second
     ratios = [a / b for a, b in zip(values("realtime_factor"), values("realtime_factor", runs["reference"]))]
     s = fast[0].summary  # the runs are deterministic: only the timings differ
     host_p50, host_p99, vision = spread(values("host_ms_p50"), 3), spread(values("host_ms_p99"), 3), \
@@ -37,6 +38,7 @@ def run(args: argparse.Namespace) -> dict:
     return {
         "realtime_factor": rtf["median"], "realtime_factor_min": rtf["min"], "realtime_factor_max": rtf["max"],
         "realtime_factor_runs": rtf["runs"],
+        "cpu_realtime_factor": round(1.0 / spread(cpu_s_per_s, 6)["median"], 2),
         "reference_realtime_factor": spread(values("realtime_factor", runs["reference"]))["median"],
         "speedup_vs_reference": spread(ratios)["median"], "speedup_vs_reference_runs": spread(ratios)["runs"],
         "latency_ms_p50": host_p50["median"], "latency_ms_p50_min": host_p50["min"], "latency_ms_p50_max": host_p50["max"],
