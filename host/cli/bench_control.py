@@ -86,7 +86,7 @@ def _max_difference(a: dict, b: dict) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from host.cli.bench_runs import Variant, interleaved, load_average, spread
+    from host.cli.bench_runs import Variant, interleaved, judge, load_average, spread
 
     paper = ["--scenario", "paper", "--feedback", "state"]
     variants = [Variant("compiled", paper), Variant("reference", paper, {"SIM_NATIVE": "0", "HOST_NATIVE": "0"}),
@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> dict:
     ratios = [a / b for a, b in zip(rtf["compiled"], rtf["reference"])]
     fast, ref = spread(rtf["compiled"]), spread(rtf["reference"])
     fw = spread(rtf["firmware_model"])
-    return {
+    return judge({
         "realtime_factor": fast["median"], "realtime_factor_min": fast["min"], "realtime_factor_max": fast["max"],
         "realtime_factor_runs": fast["runs"],
         "step_us": round(period_us / fast["median"], 2),  # the whole step: loop, plant, logging
@@ -124,4 +124,4 @@ def run(args: argparse.Namespace) -> dict:
         "load_average": {"before": load_before, "after": load_average()},
         "goals": {"realtime_factor": ">= 30", "firmware_model_realtime_factor": ">= 15",
                   "controller_step_us": "<= 20", "max_result_difference": "<= 1e-12", "peak_rss_mb": "<= 200"},
-    }
+    })

@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from host.cli.bench_runs import Variant, load_average, run_sim
+    from host.cli.bench_runs import Variant, judge, load_average, run_sim
 
     load_before = load_average()
     out: dict = {}
@@ -34,4 +34,4 @@ def run(args: argparse.Namespace) -> dict:
     out["peak_rss_mb"] = max(out["paper_peak_rss_mb"], out["bench_sim_peak_rss_mb"])
     out.update({"sim_seconds": args.duration, "load_average": {"before": load_before, "after": load_average()},
                 "goals": {"paper_peak_rss_mb": "<= 200", "bench_sim_peak_rss_mb": "<= 200"}})
-    return out
+    return judge(out)

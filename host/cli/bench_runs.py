@@ -82,3 +82,23 @@ def load_average() -> list[float]:
         return [round(v, 2) for v in os.getloadavg()]
     except OSError:  # pragma: no cover (not on this platform)
         return []
+
+
+_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
+
+
+def judge(result: dict) -> dict:
+    """``result`` with ``goals_met`` and ``goals_missed`` from its ``goals`` ({key: ">= 30"}): a
+    key that was not measured (absent, None, NaN) is a miss, never a pass. ``host bench`` exits 4
+    when ``goals_met`` is false."""
+    import math
+
+    missed = []
+    for key, rule in (result.get("goals") or {}).items():
+        op, _, bound = str(rule).partition(" ")
+        value = result.get(key)
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+              and _OPS[op](value, float(bound)))
+        if not ok:
+            missed.append(f"{key} = {value} (goal {rule})")
+    return {**result, "goals_met": not missed, "goals_missed": missed}

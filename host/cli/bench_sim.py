@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from host.cli.bench_runs import Variant, interleaved, load_average, spread
+    from host.cli.bench_runs import Variant, interleaved, judge, load_average, spread
 
     argv = ["--scenario", "bench", "--feedback", "vision"] + (["--firmware", args.firmware] if args.firmware else [])
     load_before = load_average()
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> dict:
     s = fast[0].summary  # the runs are deterministic: only the timings differ
     host_p50, host_p99, vision = spread(values("host_ms_p50"), 3), spread(values("host_ms_p99"), 3), \
         spread(values("vision_ms_p50"), 3)
-    return {
+    return judge({
         "realtime_factor": rtf["median"], "realtime_factor_min": rtf["min"], "realtime_factor_max": rtf["max"],
         "realtime_factor_runs": rtf["runs"],
         "cpu_realtime_factor": round(1.0 / spread(cpu_s_per_s, 6)["median"], 2),
@@ -53,4 +53,4 @@ def run(args: argparse.Namespace) -> dict:
         "sim_seconds": args.duration, "repeats": max(1, args.repeats),
         "load_average": {"before": load_before, "after": load_average()},
         "goals": {"realtime_factor": ">= 35", "latency_ms_p99": "<= 3", "peak_rss_mb": "<= 200"},
-    }
+    })
