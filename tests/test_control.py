@@ -148,3 +148,58 @@ def test_kinematic_law_with_its_tuned_speed_loop_settles_on_the_paper_circle(hos
     with the old fixed 0.5 N·m·s/rad proportional loop it lagged by 42 mm)."""
     s = _run(host_cli, "kinematic", duration="6")
     assert s["settled"] and s["rms_steady_m"] < 3e-3
+
+
+def test_unrolled_two_axis_law_equals_the_n_axis_one():
+    """The output form's unrolled 2-axis path (every 1 kHz step) against the generic law it was
+    unrolled from: identical a, s, K̂ and state, bit for bit, through saturation, both sides of
+    the band, the noise-adapted band and a boundary layer."""
+    import dataclasses
+    import random
+
+    from host.control import load_gains
+    from host.control.tde import TdeSlidingLaw
+
+    rng = random.Random(7)
+    base = load_gains("paper").tde
+    # distinct per axis, so that an axis's gain used for the other one shows
+    base = dataclasses.replace(base, k_p=(8.0, 9.5, 11.0), k_d=(100.0, 90.0, 80.0),
+                               adapt_rate=(1.0, 1.7, 2.0), adapt_offset=(0.2, 0.35, 0.5))
+    for changes in ({}, {"noise_band_factor": 3.0}, {"boundary_layer": 0.05}, {"reaching_rate_per_s": 0.0}):
+        gains = dataclasses.replace(base, **changes)
+        for adaptive in (True, False):
+            fast, ref = TdeSlidingLaw(gains, [0, 1], 1e-3, adaptive), TdeSlidingLaw(gains, [0, 1], 1e-3, adaptive)
+            above = 0
+            for k in range(3000):
+                scale = rng.choice([1e-6, 1e-6, 1e-4, 1e-3, 0.05, 1.0])
+                args = [[rng.gauss(0, scale), rng.gauss(0, scale)] for _ in range(4)]
+                fast.saturated = ref.saturated = rng.random() < 0.1
+                if k % 50 == 0:  # a fresh integral now and then, so s also comes inside the band
+                    fast.error_integral, ref.error_integral = [0.0, 0.0], [0.0, 0.0]
+                out_fast = fast.acceleration_command(*[list(a) for a in args])
+                out_ref = ref.acceleration_command_n(*[list(a) for a in args])
+                assert out_fast == out_ref, (changes, adaptive, k)
+                assert fast.error_integral == ref.error_integral and fast.effective_band == ref.effective_band
+                above += max(abs(v) for v in out_fast[1]) >= fast.effective_band
+            assert above > 100 and 3000 - above >= 5  # both sides of the band (γ = ±1) were seen
+
+
+def test_unrolled_two_axis_gain_update_equals_the_n_axis_one():
+    """eq. (16) unrolled for two axes against the n-axis update, from gains inside their range
+    (neither clip active), s on both sides of the band, growth held or not."""
+    import random
+
+    import numpy as np
+
+    from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
+
+    rng = random.Random(11)
+    for _ in range(200):
+        cfg = AdaptiveGainConfig(np.array([rng.uniform(0.1, 5), rng.uniform(0.1, 5)]),
+                                 np.array([rng.uniform(0.01, 1), rng.uniform(0.01, 1)]), 0.02, 0.05, 50.0,
+                                 np.array([rng.uniform(1, 40), rng.uniform(1, 40)]))
+        fast, ref = AdaptiveSwitchingGain(cfg), AdaptiveSwitchingGain(cfg)
+        for _ in range(20):
+            s = [rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04)]
+            hold, band = rng.random() < 0.3, rng.choice([None, 0.01, 0.03])
+            assert fast.update(s, 1e-3, hold, band) == ref.update_n(s, 1e-3, hold, band)

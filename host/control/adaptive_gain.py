@@ -53,7 +53,26 @@ class AdaptiveSwitchingGain:
 
     def update(self, sliding_variable, dt_s: float, hold_growth: bool = False,
                band: float | None = None) -> list[float]:
-        """Advance the gain by one period (explicit Euler) and return it; ``band`` replaces δ."""
+        """Advance the gain by one period (explicit Euler) and return it; ``band`` replaces δ.
+        Two axes take an unrolled path, the same arithmetic in the same order."""
+        if len(self._k) == 2:
+            s0, s1 = float(sliding_variable[0]), float(sliding_variable[1])
+            (a0, a1), (b0, b1) = self._a, self._b
+            if max(abs(s0), abs(s1)) >= (self.config.band if band is None else band):  # γ = +1
+                r0, r1 = a0 * (b0 + abs(s0)), a1 * (b1 + abs(s1))
+            else:  # γ = −1
+                r0, r1 = -a0 / (b0 + abs(s0)), -a1 / (b1 + abs(s1))
+            if hold_growth:
+                r0, r1 = min(r0, 0.0), min(r1, 0.0)
+            lo, hi = self.config.gain_min, self.config.gain_max
+            k0, k1 = self._k
+            self._k = [min(max(k0 + dt_s * r0, lo), hi), min(max(k1 + dt_s * r1, lo), hi)]
+            return self._k
+        return self.update_n(sliding_variable, dt_s, hold_growth, band)
+
+    def update_n(self, sliding_variable, dt_s: float, hold_growth: bool = False,
+                 band: float | None = None) -> list[float]:
+        """:meth:`update` for any number of axes (the reference of the unrolled one)."""
         rates = self._rates([float(v) for v in sliding_variable], band)
         if hold_growth:
             rates = [min(r, 0.0) for r in rates]

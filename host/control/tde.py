@@ -112,12 +112,14 @@ class TdeSlidingLaw:
 
     def acceleration_command(self, e: list[float], e_dot: list[float], accel_ref: list[float],
                              tde_estimate: list[float]) -> tuple[list[float], list[float], list[float]]:
-        """Returns (a, s, K̂) for this instant; ``tde_estimate`` is ĥ of eq. (11)."""
-        if not self.saturated:
-            lim, T = self.integral_limit, self.period_s
-            self.error_integral = [min(max(i + x * T, -lim), lim) for i, x in zip(self.error_integral, e)]
-        # s = ė + K_D e + K_P ∫e                                                   eq. (8)
-        s = [ed + kd * x + kp * i for ed, x, kd, kp, i in zip(e_dot, e, self.k_d, self.k_p, self.error_integral)]
+        """Returns (a, s, K̂) for this instant; ``tde_estimate`` is ĥ of eq. (11). Two axes (the
+        output form, every step at 1 kHz) take an unrolled path with the same arithmetic in the
+        same order (tests/test_control.py holds it equal to the n-axis one)."""
+        if len(self.k_p) == 2:
+            return self._acceleration_command_2(e, e_dot, accel_ref, tde_estimate)
+        return self.acceleration_command_n(e, e_dot, accel_ref, tde_estimate)
+
+    def _band(self, s: list[float]) -> float:
         band = self.band
         if self.noise_band_factor > 0:
             if self._s_prev is not None:
@@ -126,6 +128,37 @@ class TdeSlidingLaw:
             self._s_prev = s
             band = max(band, self.noise_band_factor * math.sqrt(self._noise_var))
         self.effective_band = band
+        return band
+
+    def _acceleration_command_2(self, e: list[float], e_dot: list[float], accel_ref: list[float],
+                                tde_estimate: list[float]) -> tuple[list[float], list[float], list[float]]:
+        e0, e1 = e
+        if not self.saturated:
+            lim, T = self.integral_limit, self.period_s
+            i0, i1 = self.error_integral
+            self.error_integral = [min(max(i0 + e0 * T, -lim), lim), min(max(i1 + e1 * T, -lim), lim)]
+        i0, i1 = self.error_integral
+        (kd0, kd1), (kp0, kp1), (ed0, ed1) = self.k_d, self.k_p, e_dot
+        # s = ė + K_D e + K_P ∫e                                                   eq. (8)
+        s = [ed0 + kd0 * e0 + kp0 * i0, ed1 + kd1 * e1 + kp1 * i1]
+        band = self._band(s)
+        k_hat = list(self.gain.update(s, self.period_s, hold_growth=self.saturated, band=band))  # eq. (16)
+        lam = self.reaching_rate
+        sw0, sw1 = self.switching(s)
+        # a = ÿ_d + K_D ė + K_P e + K̂ sgn(s) + Λ s − ĥ                           eq. (15) / M̄
+        a = [accel_ref[0] + kd0 * ed0 + kp0 * e0 + k_hat[0] * sw0 + lam * s[0] - tde_estimate[0],
+             accel_ref[1] + kd1 * ed1 + kp1 * e1 + k_hat[1] * sw1 + lam * s[1] - tde_estimate[1]]
+        return a, s, k_hat
+
+    def acceleration_command_n(self, e: list[float], e_dot: list[float], accel_ref: list[float],
+                               tde_estimate: list[float]) -> tuple[list[float], list[float], list[float]]:
+        """:meth:`acceleration_command` for any number of axes (the literal 3-D law; the reference)."""
+        if not self.saturated:
+            lim, T = self.integral_limit, self.period_s
+            self.error_integral = [min(max(i + x * T, -lim), lim) for i, x in zip(self.error_integral, e)]
+        # s = ė + K_D e + K_P ∫e                                                   eq. (8)
+        s = [ed + kd * x + kp * i for ed, x, kd, kp, i in zip(e_dot, e, self.k_d, self.k_p, self.error_integral)]
+        band = self._band(s)
         k_hat = list(self.gain.update(s, self.period_s, hold_growth=self.saturated, band=band))  # eq. (16)
         lam = self.reaching_rate
         # a = ÿ_d + K_D ė + K_P e + K̂ sgn(s) + Λ s − ĥ                           eq. (15) / M̄
