@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from host.cli.bench_options import apply_bench
 
     _sigterm_as_interrupt()
-    if args.bench and args.sim:
+    if getattr(args, "bench", None) and args.sim:
         raise CliError("--bench is the bench's profile: drop --sim (or --bench)")
     apply_bench(args, BENCH_OPTIONS, {"scenario": "bench", "calibration": "."})
     if args.sim:
@@ -213,7 +213,7 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     from host.scenario import load_scenario
     from host.trajectory import scaled_to_arena
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario or "bench")  # (None: a caller that skipped run()'s defaults)
     controller_name = args.controller or scenario.controller
     period = args.period or scenario.control_period_s
     duration = args.duration or scenario.duration_s
@@ -239,25 +239,27 @@ def _run(args: argparse.Namespace) -> int:
     spec = resolve_spec(args)
     if args.record and spec.feedback != "vision":
         raise CliError("--record saves camera frames: state feedback has none (add --feedback vision)")
-    if (args.view_control or args.allow_remote_control) and not args.view:
+    view_control, remote = getattr(args, "view_control", False), getattr(args, "allow_remote_control", False)
+    if (view_control or remote) and not args.view:
         raise CliError("--view-control adds the controls to the live view: give --view [HOST:]PORT too")
     if args.view:
         from host.cli.live_view import check_view_address
 
-        check_view_address(args.view, args.view_control, args.allow_remote_control)  # before the robot is armed
-    if args.foxglove:
+        check_view_address(args.view, view_control, remote)  # before the robot is armed
+    foxglove = getattr(args, "foxglove", None)  # (a Namespace built elsewhere may not have it)
+    if foxglove:
         from host.cli.foxglove_live import check_address
 
-        check_address(args.foxglove)
+        check_address(foxglove)
     operator, keys = _operator_for(args, spec)
     if args.sim:
-        speed = args.speed if args.speed is not None else (1.0 if args.view or args.foxglove else 0.0)
+        speed = args.speed if args.speed is not None else (1.0 if args.view or foxglove else 0.0)
         if speed < 0:
             raise CliError("--speed must be 0 (as fast as it goes) or positive")
         ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed,
                            args.fault, spec.host_actuator, args.firmware, wall_speed=speed or None)
     else:
-        ends = compose_bench(args.camera, args.port, args.calibration, spec.scenario, spec.profile, spec.gains,
+        ends = compose_bench(args.camera, args.port, args.calibration or ".", spec.scenario, spec.profile, spec.gains,
                              spec.host_actuator, _confirm_with(args, operator, keys), baud=args.baud)
 
     folder = Path(args.log) if args.log else None
@@ -279,8 +281,8 @@ def _operator_for(args: argparse.Namespace, spec: RunSpec):
 
     from host.operator import OperatorCommands, TeleopLimits
 
-    on_tty = not args.no_keys and sys.stdin is not None and sys.stdin.isatty()
-    if not (args.view_control or on_tty):
+    on_tty = not getattr(args, "no_keys", False) and sys.stdin is not None and sys.stdin.isatty()
+    if not (getattr(args, "view_control", False) or on_tty):
         return None, None
     operator = OperatorCommands(TeleopLimits().within(spec.scenario.max_speed_m_s or 1e9))
     keys = None
@@ -376,7 +378,7 @@ def _attach_observers(args: argparse.Namespace, ends, loop, folder: Path, spec: 
     """Recorder, live view and the terminal's keys; returns their closers."""
     closers = attach_snapshot(ends, loop, folder)
     try:
-        _attach_recorder_and_view(args, ends, loop, folder, spec, closers, operator if args.view_control else None)
+        _attach_recorder_and_view(args, ends, loop, folder, spec, closers, operator if getattr(args, "view_control", False) else None)
         if keys is not None:
             keys.start()
             closers.append(keys.close)
@@ -409,7 +411,7 @@ def _attach_recorder_and_view(args: argparse.Namespace, ends, loop, folder: Path
 
         closers.append(attach_view(args.view, ends, loop, Trajectory(spec.trajectory), spec.duration_s,
                                    spec.scenario.name, control=control))
-    if args.foxglove:
+    if getattr(args, "foxglove", None):
         from host.cli.foxglove_live import attach_foxglove
         from host.trajectory import Trajectory
 
