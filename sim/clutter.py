@@ -107,6 +107,10 @@ def clutter_clip(cfg: ClutterClipConfig | None = None, seed: int = 0) -> Iterato
     cfg = cfg or ClutterClipConfig()
     rng = np.random.default_rng(seed)
     bg = _background(cfg, rng)
+    # one pool of sensor noise sliced at random offsets: fresh normals per frame cost more
+    # than everything else in a frame
+    n_px = bg.size
+    pool = rng.normal(0.0, cfg.noise_sigma_dn, 2 * n_px).astype(np.float32)
     r = cfg.target_radius_px
     for k in range(cfg.frames):
         img = bg.copy()
@@ -133,7 +137,8 @@ def clutter_clip(cfg: ClutterClipConfig | None = None, seed: int = 0) -> Iterato
         gain = 1.0 + cfg.gain_drift * math.sin(ph)
         wb = [1.0 + cfg.white_balance_drift * math.sin(ph + off) for off in (0.0, 2.1, 4.2)]
         img *= np.asarray([gain * g for g in wb], np.float32)
-        img += rng.normal(0.0, cfg.noise_sigma_dn, img.shape).astype(np.float32)
+        start = int(rng.integers(0, n_px))
+        img += pool[start : start + n_px].reshape(img.shape)
         out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
         if cfg.jpeg_quality > 0:
             ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])

@@ -739,22 +739,23 @@ class MarkerTracker:
         coarse = self._choose_coarse(blobs)
         if seed is not None:
             coarse = [c for c in coarse if math.hypot(c[0][0] - seed[0], c[0][1] - seed[1]) <= cfg.seed_radius_px + 2 * f]
-        elif last is not None and len(coarse) > cfg.acquire_candidates:
-            # the learned target was last seen here: look there first
-            coarse.sort(key=lambda c: math.hypot(sum(p[0] for p in c) / len(c) - last[0], sum(p[1] for p in c) / len(c) - last[1]))
+        ref = seed if seed is not None else last
+        if ref is not None and len(coarse) > 1:
+            # nearest the seed or the last position first: the first fully confident
+            # candidate is then also the best scored one, and the search can stop there
+            coarse.sort(key=lambda c: math.hypot(sum(p[0] for p in c) / len(c) - ref[0], sum(p[1] for p in c) / len(c) - ref[1]))
         for cand in coarse[: cfg.acquire_candidates]:
             res = self._measure_window(image, cand, cfg.window_margin_px)
             if res is None or not res.found or res.one_disc is not None or res.confidence < cfg.accept_confidence:
                 continue
             score = res.confidence
-            ref = seed if seed is not None else last
             if ref is not None:
                 score -= 0.5 * math.hypot(res.centre_px[0] - ref[0], res.centre_px[1] - ref[1]) / cfg.reacquire_distance_px
             if seed is not None and math.hypot(res.centre_px[0] - seed[0], res.centre_px[1] - seed[1]) > cfg.seed_radius_px:
                 continue
             if score > best_score:
                 best, best_score = res, score
-                if best.confidence >= 1.0 and ref is None:
+                if best.confidence >= 1.0:
                     break
         return best
 
