@@ -28,6 +28,7 @@ from typing import Any, Callable, Deque, Optional, Protocol
 
 from host.interfaces import FirmwareState, LinkError, LinkInfo, Telemetry, WheelDuty
 from host.link import protocol as P
+from host.link.baud import DEFAULT_BAUD
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +45,7 @@ class LinkConfig:
     for ``pwm_limit``, counts per second for ``slew_per_s`` (0 = no slew limit).
     """
 
-    baudrate: int = 115200
+    baudrate: int = DEFAULT_BAUD  # the firmware's FW_BAUD
     failsafe_timeout_ms: int = 250  # 20..5000; motors stop if no valid command this long
     pwm_limit: int = 255  # 0..255
     slew_per_s: int = 0  # 0 = off
