@@ -75,7 +75,8 @@ function pix(ev) { const r = cam.getBoundingClientRect();
   return [(ev.clientX - r.left) * cam.naturalWidth / r.width, (ev.clientY - r.top) * cam.naturalHeight / r.height]; }
 async function post(path, body) {
   const r = await fetch(path, {method: 'POST', headers: {'Content-Type': 'application/json'}, body: JSON.stringify(body || {})});
-  const j = await r.json(); msg.textContent = j.message || ''; document.body.dataset.last = JSON.stringify(j); return j;
+  let j; try { j = await r.json(); } catch (e) { j = {ok: false, message: 'HTTP ' + r.status}; }
+  msg.textContent = j.message || ''; document.body.dataset.last = JSON.stringify(j); return j;
 }
 function patch() { const c = document.querySelector('input[name=patch]:checked'); return c ? c.value : null; }
 document.getElementById('wrap').addEventListener('mousedown', ev => { down = pix(ev); ev.preventDefault(); });
@@ -92,7 +93,7 @@ window.addEventListener('mouseup', async ev => {
 });
 for (const b of document.querySelectorAll('button[data-post]'))
   b.addEventListener('click', () => post(b.dataset.post));
-refresh(); poll();
+refresh(); poll(); document.body.dataset.ready = '1';
 </script></body></html>
 """
 

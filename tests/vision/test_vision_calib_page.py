@@ -106,16 +106,23 @@ def test_colour_picking_in_chromium(marker_frames, tmp_path):
     try:
         cdp.navigate(url)
         rect = cdp.wait_for("""(() => { const c = document.getElementById('cam');
-            if (!c || !c.naturalWidth) return null; const r = c.getBoundingClientRect();
+            if (!c || !c.naturalWidth || document.body.dataset.ready !== '1') return null;
+            const r = c.getBoundingClientRect();
             return [r.left, r.top, r.width / c.naturalWidth]; })()""", 30)
         assert rect, "the camera picture never showed"
         left, top, k = rect
         page = lambda u, v: (left + u * k, top + v * k)  # noqa: E731
         # front: a click on the disc
         x, y = page(*patch_px["front"])
-        _mouse(cdp, "mousePressed", x, y)
-        _mouse(cdp, "mouseReleased", x, y)
-        assert cdp.wait_for("document.body.dataset.last && JSON.parse(document.body.dataset.last).patch === 'front'", 20)
+        got = None
+        for _attempt in range(3):  # a loaded machine may drop an input event: click again
+            _mouse(cdp, "mousePressed", x, y)
+            _mouse(cdp, "mouseReleased", x, y)
+            got = cdp.wait_for("document.body.dataset.last && JSON.parse(document.body.dataset.last).patch === 'front'", 10)
+            if got:
+                break
+        assert got, (cdp.evaluate("document.body.dataset.last || null"), cdp.evaluate("document.getElementById('msg').textContent"),
+                     rect, patch_px["front"])
         # rear: choose it, then drag a box inside the disc
         cdp.evaluate("document.getElementById('patch-rear').click()")
         u, v = patch_px["rear"]
