@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from host.cli.bench_runs import Variant, interleaved, load_average, spread
+    from host.cli.bench_runs import Variant, interleaved, judge, load_average, spread
 
     argv = ["--scenario", "bench", "--feedback", "vision"] + (["--firmware", args.firmware] if args.firmware else [])
     load_before = load_average()
@@ -32,13 +32,15 @@ def run(args: argparse.Namespace) -> dict:
     fast = runs["compiled"]
     values = lambda key, rs=fast: [r.summary.get(key, float("nan")) for r in rs]  # noqa: E731
     rtf = spread(values("realtime_factor"))
+    cpu_s_per_s = [r.summary["loop_cpu_s"] / r.summary["duration_s"] for r in fast]  # loop thread CPU per sim second
     ratios = [a / b for a, b in zip(values("realtime_factor"), values("realtime_factor", runs["reference"]))]
     s = fast[0].summary  # the runs are deterministic: only the timings differ
     host_p50, host_p99, vision = spread(values("host_ms_p50"), 3), spread(values("host_ms_p99"), 3), \
         spread(values("vision_ms_p50"), 3)
-    return {
+    return judge({
         "realtime_factor": rtf["median"], "realtime_factor_min": rtf["min"], "realtime_factor_max": rtf["max"],
         "realtime_factor_runs": rtf["runs"],
+        "cpu_realtime_factor": round(1.0 / spread(cpu_s_per_s, 6)["median"], 2),
         "reference_realtime_factor": spread(values("realtime_factor", runs["reference"]))["median"],
         "speedup_vs_reference": spread(ratios)["median"], "speedup_vs_reference_runs": spread(ratios)["runs"],
         "latency_ms_p50": host_p50["median"], "latency_ms_p50_min": host_p50["min"], "latency_ms_p50_max": host_p50["max"],
@@ -53,4 +55,4 @@ def run(args: argparse.Namespace) -> dict:
         "sim_seconds": args.duration, "repeats": max(1, args.repeats),
         "load_average": {"before": load_before, "after": load_average()},
         "goals": {"realtime_factor": ">= 35", "latency_ms_p99": "<= 3", "peak_rss_mb": "<= 200"},
-    }
+    })
