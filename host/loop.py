@@ -7,6 +7,9 @@ rules (docs/bench.md):
 * nothing moves until armed (the CLI asks, or ``--yes``);
 * pose unknown for longer than the estimator's ``max_age_s`` → zero duty; motion resumes
   only after ``resume_after_frames`` good measurements in a row, with a fresh controller;
+* link lost (the port failed, or no telemetry for ``telemetry_timeout_s``) → zero duty and
+  "link lost" in the log at the step that sees it; the link reconnects in the background (the
+  loop keeps its period) and the run ends with ``link_lost`` after ``link_lost_grace_s``;
 * firmware not ARMED (failsafe after a link loss, a reset) → zero duty, report, wait for
   the link to be re-armed (``rearm``: the CLI's prompt or ``--yes``);
 * estimated speed above ``max_speed_m_s`` → zero duty;
@@ -91,6 +94,7 @@ class LoopConfig:
     resume_after_frames: int = 5  # good measurements in a row before moving again
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     telemetry_timeout_s: float = 0.2  # no telemetry this long → the link is lost (hold, report)
+    link_lost_grace_s: float = 10.0  # the link lost this long → the run ends (stop_reason link_lost)
 
 
 class ControlLoop:
@@ -135,6 +139,10 @@ class ControlLoop:
                                        "speed_limit": 0, "rearmed": 0}
         self._holding = False  # motion held (tracking lost / link not armed / speed)
         self._hold_reason = ""
+        # a link that knows when its port failed says so (ProtocolLink); others are judged by
+        # the age of their telemetry alone
+        self._link_lost_since: Callable[[], float | None] | None = getattr(link, "lost_since_s", None)
+        self._link_lost_at: float | None = None  # loop time the link was first seen lost
         self.step_observers: list[StepObserver] = []
         self.t0_s: float | None = None  # clock time of the first step (set by run)
 
@@ -185,19 +193,27 @@ class ControlLoop:
         return summary
 
     # ----------------------------------------------------------------- step
-    def _hold(self, t: float, reason: str) -> None:
+    def _hold(self, t: float, reason: str, detail: str = "") -> None:
         if not self._holding or reason != self._hold_reason:
-            self.run_log.event(t, f"motion held: {reason}")
+            self.run_log.event(t, f"motion held: {reason}{f' ({detail})' if detail else ''}")
             level = logging.INFO if reason == "waiting for the first pose" else logging.WARNING
             log.log(level, "motion held at t=%.2f s: %s", t, reason)
         self._holding, self._hold_reason = True, reason
 
-    def _may_move(self, t: float, est: StateEstimate, telemetry) -> bool:
+    def _link_lost(self, telemetry) -> str | None:
+        """Why the link counts as lost now (None: it is up)."""
+        if self._link_lost_since is not None and self._link_lost_since() is not None:
+            return getattr(self.link, "lost_reason", "") or "the port failed"
+        if telemetry is not None and self.clock.now_s() - telemetry.receive_time_s > self.config.telemetry_timeout_s:
+            return f"no telemetry for {(self.clock.now_s() - telemetry.receive_time_s) * 1e3:.0f} ms"
+        return None
+
+    def _may_move(self, t: float, est: StateEstimate, telemetry, link_lost: str | None) -> bool:
         cfg = self.config
-        if telemetry is not None and self.clock.now_s() - telemetry.receive_time_s > cfg.telemetry_timeout_s:
+        if link_lost is not None:
             if self._hold_reason != "link lost":
                 self.events["link_lost"] += 1
-            self._hold(t, "link lost")  # the firmware's failsafe stops the motors by itself
+            self._hold(t, "link lost", link_lost)  # the firmware's failsafe stops the motors by itself
             return False
         if telemetry is not None and telemetry.state != FirmwareState.ARMED:
             if self._hold_reason != "firmware not armed":
@@ -241,11 +257,22 @@ class ControlLoop:
             self.stop_reason = "arena edge"
             self.run_log.event(t, f"robot at ({est.q[0]:.3f}, {est.q[1]:.3f}) m reached the arena margin: stopped")
             return False
+        link_lost = self._link_lost(telemetry)
+        if link_lost is None:
+            self._link_lost_at = None
+        elif self._link_lost_at is None:
+            self._link_lost_at = t
+        elif t - self._link_lost_at >= cfg.link_lost_grace_s:
+            self.stop_reason = "link_lost"
+            self.run_log.event(t, f"link lost for {t - self._link_lost_at:.2f} s, beyond the "
+                                  f"{cfg.link_lost_grace_s:g} s grace ({link_lost}): run ended")
+            log.error("the link stayed lost for %.1f s (%s): run ended", t - self._link_lost_at, link_lost)
+            return False
         duty = WheelDuty.zero()
         torque, requested = (0.0, 0.0), (math.nan, math.nan)
         s, k_hat = list(_NAN3), list(_NAN3)
         saturated = False
-        moving = self._may_move(t, est, telemetry)
+        moving = self._may_move(t, est, telemetry, link_lost)
         # the reference waits while motion is held, so the robot resumes where it stopped
         if moving and self._last_t is not None:
             self._ref_t += t - self._last_t

@@ -6,6 +6,7 @@ section (start pose, disturbance, camera) is passed through to :mod:`sim` by the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,6 +39,7 @@ class Scenario:
     estimator: dict[str, Any] = field(default_factory=dict)  # EstimatorConfig overrides (vision feedback)
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     max_speed_m_s: float | None = None  # estimated speed above this → motors stopped
+    link_lost_grace_s: float = 10.0  # the link lost this long (reconnecting meanwhile) → the run ends
     sim: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -45,6 +47,10 @@ class Scenario:
             raise ValueError("control_period_s and duration_s must be positive")
         if self.feedback not in ("state", "vision"):
             raise ValueError("feedback must be 'state' or 'vision'")
+        if not (isinstance(self.link_lost_grace_s, (int, float)) and math.isfinite(self.link_lost_grace_s)
+                and self.link_lost_grace_s > 0):
+            raise ValueError(f"link_lost_grace_s must be a finite number of seconds above 0 "
+                             f"(got {self.link_lost_grace_s!r})")
 
 
 def load_scenario(name_or_path: str) -> Scenario:

@@ -24,7 +24,7 @@ from typing import Any, Optional
 
 from host.clock import VirtualClock, WallClock
 from host.interfaces import WheelDuty
-from host.link import LinkConfig, ProtocolLink, open_link
+from host.link import RESYNC, LinkConfig, ProtocolLink, open_link
 from host.link import protocol as P
 
 log = logging.getLogger(__name__)
@@ -98,7 +98,7 @@ def _latency_cycles(elf: str) -> tuple[int, int, int]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    frame_bytes = len(P.set_pwm(1, 0, 0))
+    frame_bytes = len(RESYNC + P.set_pwm(1, 0, 0))  # the link sends each frame behind a delimiter
     baud_actual, limit = _wire_limit(args.baud, frame_bytes)
     cfg = LinkConfig(baudrate=args.baud, reply_timeout_s=0.5, telemetry_period_ms=0)
     fw = None

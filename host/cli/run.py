@@ -9,8 +9,10 @@ The CLI composes the parts: the runtime (:mod:`host`) never imports :mod:`sim`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--motor", help="fitted motor file for torque→PWM (host calibrate motor); default: the profile's")
     p.add_argument("--duration", type=float, help="seconds to run (default: the scenario's)")
     p.add_argument("--period", type=float, help="control period in seconds (default: the scenario's)")
+    p.add_argument("--link-grace", type=float, metavar="SECONDS",
+                   help="end the run (exit 3) when the link stays lost this long while it reconnects "
+                        "(default: the scenario's link_lost_grace_s, 10 s)")
     p.add_argument("--seed", type=int, default=0, help="sim random seed (default 0)")
     p.add_argument("--log", help="run folder (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--json", action="store_true", help="print the summary as the last stdout line")
@@ -184,6 +189,11 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     duration = args.duration or scenario.duration_s
     if duration <= 0 or period <= 0:
         raise CliError("--duration and --period must be positive")
+    grace = getattr(args, "link_grace", None)
+    if grace is not None:
+        if not (math.isfinite(grace) and grace > 0):
+            raise CliError(f"--link-grace {grace:g}: give a finite number of seconds above 0")
+        scenario = dataclasses.replace(scenario, link_lost_grace_s=grace)
     profile = load_profile(scenario.robot)
     gains = load_gains(args.gains or scenario.gains)
     traj_cfg = scenario.trajectory
@@ -226,6 +236,10 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         ends.close()  # STOP to the firmware, cameras released, whatever happened above
     _print_summary(args, summary, folder)
+    if summary.get("stop_reason") == "link_lost":
+        from host.cli.exit_codes import ExitCode
+
+        return int(ExitCode.SAFETY_STOP)
     return 0
 
 
@@ -251,7 +265,8 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
         run_log.event(0.0, "warning: " + msg)
     loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
-                                  max_speed_m_s=scenario.max_speed_m_s or 1e9),
+                                  max_speed_m_s=scenario.max_speed_m_s or 1e9,
+                                  link_lost_grace_s=scenario.link_lost_grace_s),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(spec.controller, profile.geometry, gains, period),
                        Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,

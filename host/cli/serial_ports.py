@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any, Iterable, Optional
 
-from host.link import LinkConfig, open_serial
+from host.link import RESYNC, LinkConfig, open_serial
 from host.link import protocol as P
 
 # (vid, pid) -> what it is in plain words; pid None = any product of that vendor
@@ -126,7 +126,7 @@ def probe_banner(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) 
         while time.monotonic() < deadline:
             if time.monotonic() >= next_hello:
                 seq += 1
-                transport.write(P.hello(seq))
+                transport.write(RESYNC + P.hello(seq))  # behind a delimiter, as the link sends
                 next_hello = time.monotonic() + 0.25
             for item in decoder.feed(transport.read(max(1, transport.in_waiting))):
                 if isinstance(item, P.ProtocolError):

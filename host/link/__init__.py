@@ -5,6 +5,7 @@
     link = ProtocolLink(model.transport, LinkConfig(), vclock)      # in-process, no threads
 """
 
-from host.link.link import LinkConfig, LinkFailure, ProtocolLink, open_link, open_serial, stop_on_sigterm
+from host.link.link import (RESYNC, LinkConfig, LinkFailure, ProtocolLink, open_link, open_serial,
+                            stop_on_sigterm)
 
-__all__ = ["LinkConfig", "LinkFailure", "ProtocolLink", "open_link", "open_serial", "stop_on_sigterm"]
+__all__ = ["RESYNC", "LinkConfig", "LinkFailure", "ProtocolLink", "open_link", "open_serial", "stop_on_sigterm"]

@@ -4,8 +4,10 @@ It runs over any pyserial-like byte transport (``write``, ``read``, ``in_waiting
 ``reset_input_buffer``, ``close``):
 
 * a real port or URL opened by :func:`open_link` (``/dev/ttyUSB0``, ``socket://IP:PORT`` for an
-  ESP-Link / ESP8266 WiFi bridge or the simavr harness, ``loop://``), with a reader thread
-  for telemetry (``threaded=True``) and reconnection with backoff;
+  ESP-Link / ESP8266 WiFi bridge or the simavr harness, ``loop://``), opened exclusively, with a
+  reader thread for telemetry (``threaded=True``) and reconnection with backoff in a thread of
+  its own: a lost port never blocks the caller (commands are dropped, counted, while it is down;
+  :meth:`ProtocolLink.lost_since_s` tells since when);
 * an in-process transport (the simulator's firmware model, the simavr lockstep transport) with
   ``threaded=False``: no threads, the link polls the transport in every call and waits by
   advancing the loop's clock, so a simulated run is deterministic.
@@ -13,6 +15,9 @@ It runs over any pyserial-like byte transport (``write``, ``read``, ``in_waiting
 Connecting (the board may have been reset by opening the port): wait for the firmware's INFO
 banner (bounded, HELLO is resent), check the protocol version, push the configuration, send
 STOP (disarmed, clears a watchdog FAULT). ``close()`` sends STOP before releasing the port.
+
+Every frame goes out behind a 0x00 delimiter (the decoders take an empty frame as nothing): line
+noise or a half-sent frame before it ends at that delimiter instead of spoiling the command.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 import collections
 import errno
 import logging
+import math
 import signal
 import threading
 import time
@@ -30,6 +36,10 @@ from host.interfaces import FirmwareState, LinkError, LinkInfo, Telemetry, Wheel
 from host.link import protocol as P
 
 log = logging.getLogger(__name__)
+
+# sent before every frame: whatever came before (noise, a frame cut by a reconnect) ends here
+RESYNC = b"\x00"
+PORTS_HINT = "list the ports with 'host ports'"
 
 
 class LinkFailure(LinkError, OSError):
@@ -53,8 +63,7 @@ class LinkConfig:
     banner_timeout_s: float = 4.0  # covers the bootloader after a DTR reset (old Nano ~2 s)
     reply_timeout_s: float = 0.3  # per request attempt (WiFi bridges add 100-250 ms)
     retries: int = 3
-    reconnect: bool = True  # reopen the port with backoff when it fails (real ports only)
-    reconnect_timeout_s: float = 10.0
+    reconnect: bool = True  # reopen the port with backoff when it fails, until closed (real ports only)
     backoff_initial_s: float = 0.1
     backoff_max_s: float = 2.0
     auto_rearm: bool = False  # re-arm by itself after a FAILSAFE (off: the caller decides)
@@ -135,7 +144,16 @@ class ProtocolLink:
         self._seq = 0
         self._token = 0
         self._closed = False
-        self._broken = False
+        self._closed_event = threading.Event()  # wakes the reconnect thread's back-off on close
+        self._broken = False  # the transport failed: nothing is read or written through it
+        # link clock time the connection was lost (None while up): set on a read/write failure,
+        # cleared when a reconnect has finished its handshake; commands are dropped meanwhile
+        self._lost_since: Optional[float] = None
+        self._lost_reason = ""
+        self._reconnector: Optional[threading.Thread] = None
+        self._told_stop_unsent = False
+        self._next_attempt_s = -math.inf  # non-threaded links: next inline reconnect attempt
+        self._backoff_s = config.backoff_initial_s
         self._armed_wanted = False
         self._last_rearm_s = -1e9
         self._last_telem_seq: Optional[int] = None
@@ -205,10 +223,16 @@ class ProtocolLink:
         self._armed_wanted = False
         if self._closed:
             return
+        if self._lost_since is not None:
+            if not self._told_stop_unsent:
+                self._told_stop_unsent = True
+                log.warning("%s: STOP not sent, the link is lost (the firmware's failsafe stops the motors "
+                            "%d ms after the last command)", self.port_name, self._fw_config.failsafe_ms)
+            return
         for _ in range(max(1, self.config.retries)):
             seq = self._next_seq()
             if not self._send(P.stop(seq), reconnect=False):
-                break
+                break  # the link is down: nothing to wait for
             if self._wait(lambda m, s=seq: m.seq == s and m.type in (P.MsgType.ACK, P.MsgType.NAK),
                           self.config.reply_timeout_s) is not None:
                 return
@@ -226,10 +250,12 @@ class ProtocolLink:
             self.stop()
         finally:
             self._closed = True
+            self._closed_event.set()
             with self._cond:
                 self._cond.notify_all()
-            if self._reader is not None and self._reader is not threading.current_thread():
-                self._reader.join(timeout=1.0)
+            for thread in (self._reader, self._reconnector):
+                if thread is not None and thread is not threading.current_thread():
+                    thread.join(timeout=1.0)
             try:
                 self._t.close()
             except Exception:  # noqa: BLE001 - closing a dead port must not raise
@@ -242,6 +268,18 @@ class ProtocolLink:
         with self._lock:
             self._link_info = None
         return self.connect()
+
+    def lost_since_s(self) -> Optional[float]:
+        """Clock time at which the connection was lost (the port failed), None while it is up.
+
+        A silent link (a bridge that keeps the socket but passes nothing) is not seen here: the
+        loop's telemetry-age rule covers it."""
+        return self._lost_since
+
+    @property
+    def lost_reason(self) -> str:
+        """Why the connection was lost (the port's error), '' while it is up."""
+        return self._lost_reason if self._lost_since is not None else ""
 
     @property
     def info(self) -> Optional[P.Info]:
@@ -321,22 +359,29 @@ class ProtocolLink:
         else:
             self._clock.sleep_until(self._clock.now_s() + self.config.poll_interval_s)
 
-    def _send(self, wire: bytes, reconnect: bool = True) -> bool:
+    def _send(self, wire: bytes, reconnect: bool = True, internal: bool = False) -> bool:
+        """Write one frame (behind :data:`RESYNC`); False when the link is down. Never waits for
+        a reconnect: a threaded link reconnects in its own thread, a non-threaded one makes at
+        most one attempt here, spaced by the back-off on its clock. ``internal``: the handshake
+        of a reconnect, which writes before the link is up again."""
         if self._closed:
             raise LinkFailure(f"{self.port_name}: link is closed")
-        if self._broken and not (reconnect and self._try_reconnect()):
+        if self._lost_since is not None and not internal:
+            if reconnect and not self._threaded:
+                self._reconnect_inline()
+            if self._lost_since is not None:
+                return False
+        if self._broken:
             return False
+        data = RESYNC + wire
         try:
             with self._write_lock:
-                self._t.write(wire)
+                self._t.write(data)
         except Exception as exc:  # noqa: BLE001 - pyserial raises SerialException/OSError
-            log.warning("%s: write failed: %s", self.port_name, exc)
-            self._broken = True
-            if reconnect and self._try_reconnect():
-                return self._send(wire, reconnect=False)
+            self._mark_broken(_failed("write", exc))
             return False
         self._stats["tx_frames"] += 1
-        self._stats["tx_bytes"] += len(wire)
+        self._stats["tx_bytes"] += len(data)
         return True
 
     def _poll(self) -> None:
@@ -346,26 +391,48 @@ class ProtocolLink:
             n = self._t.in_waiting
             data = self._t.read(n) if n else b""
         except Exception as exc:  # noqa: BLE001
-            log.warning("%s: read failed: %s", self.port_name, exc)
-            self._broken = True
+            self._mark_broken(_failed("read", exc))
             return
         if data:
             self._ingest(data)
+
+    def _mark_broken(self, reason: str, transport: Optional[Transport] = None) -> None:
+        """The port failed: stop using it, note since when, and reconnect (in the background).
+        ``transport``: the one that failed (an old port closed under the reader by a reconnect
+        is not news)."""
+        with self._lock:
+            if transport is not None and transport is not self._t:
+                return
+            self._broken = True
+            if self._lost_since is not None:
+                return  # a reconnect's handshake failed: its thread retries
+            self._lost_since = self._clock.now_s()
+            self._lost_reason = reason
+            self._backoff_s = self.config.backoff_initial_s
+            self._next_attempt_s = -math.inf
+        log.warning("%s: link lost (%s)%s", self.port_name, reason,
+                    ": reconnecting in the background" if self._can_reconnect() else "")
+        if self._threaded and self._can_reconnect():
+            self._reconnector = threading.Thread(target=self._reconnect_loop, daemon=True,
+                                                 name=f"link-reconnect {self.port_name}")
+            self._reconnector.start()
+
+    def _can_reconnect(self) -> bool:
+        return self._reopen is not None and self.config.reconnect and not self._closed
 
     def _reader_loop(self) -> None:
         while not self._closed:
             if self._broken:
                 time.sleep(0.02)
                 continue
+            t = self._t
             try:
-                t = self._t
                 n = t.in_waiting
                 data = t.read(n if n > 0 else 1)
             except Exception as exc:  # noqa: BLE001
                 if self._closed:
                     return
-                log.warning("%s: read failed: %s", self.port_name, exc)
-                self._broken = True
+                self._mark_broken(_failed("read", exc), t)
                 continue
             if data:
                 self._ingest(data)
@@ -438,10 +505,10 @@ class ProtocolLink:
                 return None
             self._idle()
 
-    def _request(self, mtype: P.MsgType, make: Callable[[int], bytes]) -> P.Message:
+    def _request(self, mtype: P.MsgType, make: Callable[[int], bytes], internal: bool = False) -> P.Message:
         for _ in range(max(1, self.config.retries)):
             seq = self._next_seq()
-            if not self._send(make(seq)):
+            if not self._send(make(seq), internal=internal):
                 continue
             msg = self._wait(lambda m, s=seq: m.seq == s and m.type in (P.MsgType.ACK, P.MsgType.NAK),
                              self.config.reply_timeout_s)
@@ -463,7 +530,7 @@ class ProtocolLink:
         while info_msg is None:
             now = self._deadline(0.0)
             if now >= next_hello:
-                self._send(P.hello(self._next_seq()), reconnect=False)
+                self._send(P.hello(self._next_seq()), reconnect=False, internal=True)
                 next_hello = now + 0.25
             info_msg = self._wait(lambda m: m.type == P.MsgType.INFO, 0.05)
             if info_msg is None and self._expired(deadline):
@@ -477,11 +544,11 @@ class ProtocolLink:
                 f"firmware on {self.port_name} speaks protocol v{info.protocol_version}, this host needs "
                 f"v{P.PROTOCOL_VERSION}: flash the firmware of this version (make -C firmware flash PORT=...)")
         self._info = info
-        msg = self._request(P.MsgType.CONFIG, lambda seq: P.config(seq, self._fw_config))
+        msg = self._request(P.MsgType.CONFIG, lambda seq: P.config(seq, self._fw_config), internal=True)
         if msg.type == P.MsgType.NAK:
             raise LinkFailure(f"firmware rejected the configuration {self._fw_config}: "
                               f"{P.ERROR_TEXT.get(msg.body[1], 'error')}")
-        self._request(P.MsgType.STOP, lambda seq: P.stop(seq))
+        self._request(P.MsgType.STOP, lambda seq: P.stop(seq), internal=True)
         self._info = replace(info, config=self._fw_config)
         self._armed_wanted = False
         self._link_info = LinkInfo(
@@ -495,32 +562,62 @@ class ProtocolLink:
                  self._link_info.firmware_version, self._link_info.board,
                  P.DRIVERS.get(info.driver, "?"), info.protocol_version)
 
-    def _try_reconnect(self) -> bool:
-        """Reopen the port with exponential backoff, then redo the handshake (stays disarmed)."""
-        if self._reopen is None or not self.config.reconnect or self._closed:
-            return False
-        delay = self.config.backoff_initial_s
-        deadline = time.monotonic() + self.config.reconnect_timeout_s
-        while time.monotonic() < deadline and not self._closed:
-            try:
-                self._t.close()
-            except Exception:  # noqa: BLE001
-                pass
-            try:
-                self._t = self._reopen()
+    def _reconnect_once(self) -> bool:
+        """One attempt: reopen the port, redo the handshake (the firmware stays disarmed)."""
+        try:
+            self._t.close()
+        except Exception:  # noqa: BLE001 - the old port is gone anyway
+            pass
+        assert self._reopen is not None
+        try:
+            transport = self._reopen()
+            with self._lock:
+                self._t = transport
                 self._decoder = P.FrameDecoder()
-                self._broken = False
                 self._link_info = None
-                self._handshake()
-                self._stats["reconnects"] += 1
-                log.warning("%s: reconnected (disarmed)", self.port_name)
-                return True
-            except (LinkError, OSError) as exc:
+                self._broken = False
+            self._handshake()
+        except (LinkError, OSError) as exc:
+            with self._lock:
                 self._broken = True
-                log.info("%s: reconnect failed (%s), retrying in %.1f s", self.port_name, exc, delay)
-            time.sleep(delay)
-            delay = min(delay * 2, self.config.backoff_max_s)
-        return False
+            log.info("%s: reconnect failed (%s), retrying in %.1f s", self.port_name, _first_line(exc),
+                     self._backoff_s)
+            return False
+        with self._lock:
+            down_s = self._clock.now_s() - (self._lost_since or 0.0)
+            self._lost_since, self._lost_reason = None, ""
+        self._stats["reconnects"] += 1
+        log.warning("%s: reconnected after %.1f s (disarmed)", self.port_name, down_s)
+        return True
+
+    def _reconnect_loop(self) -> None:
+        """The reconnect thread: attempts with exponential back-off until it works or the link
+        is closed (the caller decides how long a lost link may last)."""
+        while not self._closed:
+            if self._reconnect_once():
+                return
+            if self._closed_event.wait(self._backoff_s):
+                return
+            self._backoff_s = min(self._backoff_s * 2, self.config.backoff_max_s)
+
+    def _reconnect_inline(self) -> None:
+        """A non-threaded link (in-process transports): one attempt when its back-off is over."""
+        now = self._clock.now_s()
+        if not self._can_reconnect() or now < self._next_attempt_s:
+            return
+        if not self._reconnect_once():
+            self._next_attempt_s = now + self._backoff_s
+            self._backoff_s = min(self._backoff_s * 2, self.config.backoff_max_s)
+
+
+def _failed(what: str, exc: BaseException) -> str:
+    text = _first_line(exc)
+    return text if text.lower().startswith(what) else f"{what} failed: {text}"
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 # ---------------------------------------------------------------------- opening ports
@@ -529,8 +626,9 @@ def open_serial(port_url: str, config: LinkConfig) -> Transport:
     import serial  # pyserial
 
     try:
+        # exclusive: a serial monitor opened beside the run would silently take bytes
         return serial.serial_for_url(port_url, baudrate=config.baudrate, timeout=config.read_timeout_s,
-                                     write_timeout=2.0)
+                                     write_timeout=2.0, exclusive=True)
     except Exception as exc:  # noqa: BLE001 - mapped to one line below
         raise _open_error(port_url, exc) from None
 
@@ -539,6 +637,9 @@ def _open_error(port_url: str, exc: BaseException) -> LinkFailure:
     text = str(exc)
     code = getattr(exc, "errno", None)
     low = text.lower()
+    if "exclusively lock" in low or code in (errno.EAGAIN, errno.EWOULDBLOCK):
+        return LinkFailure(f"serial port {port_url} is held by another program (a serial monitor, another "
+                           f"'host run'): close it, or {PORTS_HINT}")
     if code == errno.EACCES or isinstance(exc, PermissionError) or "permission denied" in low:
         return LinkFailure(f"permission denied on {port_url}: add your user to the 'dialout' group "
                            "(sudo usermod -aG dialout $USER), then log out and in again")
@@ -546,13 +647,14 @@ def _open_error(port_url: str, exc: BaseException) -> LinkFailure:
         return LinkFailure(f"cannot connect to {port_url}: {text.split(':')[-1].strip() or 'refused'} "
                            "(is the WiFi bridge or the simulator running, and the address right?)")
     if code == errno.ENOENT or isinstance(exc, FileNotFoundError) or "no such file" in low:
-        return LinkFailure(f"serial port {port_url} not found: check the USB cable, or list the ports with "
-                           "'python -m serial.tools.list_ports'")
+        return LinkFailure(f"serial port {port_url} not found: check the USB cable, or {PORTS_HINT}")
     if code == errno.EBUSY or "busy" in low:
-        return LinkFailure(f"serial port {port_url} is busy: close the serial monitor or other program using it")
+        return LinkFailure(f"serial port {port_url} is busy: close the serial monitor or other program using it, "
+                           f"or {PORTS_HINT}")
     if isinstance(exc, ValueError):
-        return LinkFailure(f"invalid port '{port_url}': {text}")
-    return LinkFailure(f"cannot open {port_url}: {text.splitlines()[0] if text else type(exc).__name__}")
+        return LinkFailure(f"invalid port '{port_url}': {text} ({PORTS_HINT})")
+    return LinkFailure(f"cannot open {port_url}: {text.splitlines()[0] if text else type(exc).__name__} "
+                       f"({PORTS_HINT})")
 
 
 def open_link(port_url: str, config: LinkConfig, clock: _Clock, *, threaded: bool = True,
