@@ -201,15 +201,23 @@ static void check_outputs(void)
     }
 }
 
+static unsigned rx_seen; /* uart0->input.read at the last check: bytes before it were looked at */
+
 static void check_rx(void)
 {
     if (uart0->rxc_raise_time != last_raise_time) {
         last_raise_time = uart0->rxc_raise_time;
         if (trace) fprintf(stderr, "rxc %llu now %llu head %02x n %d\n", (unsigned long long)last_raise_time, (unsigned long long)avr->cycle, uart0->input.read != uart0->input.write ? uart0->input.buffer[uart0->input.read] & 0xFF : 0x100, (int)((uart0->input.write - uart0->input.read) & 63));
-        if (uart0->input.read != uart0->input.write && (uart0->input.buffer[uart0->input.read] & 0xFF) == 0) {
-            last_delim_cycle = uart0->rxc_raise_time;
+    }
+    /* every byte the firmware took from the UART since the last check: simavr hands over up to
+     * two a RXC, so looking only at the byte under RXC misses every other delimiter (a frame
+     * sent behind a leading 0x00 has an even length and its closing 0x00 is the one missed) */
+    while (rx_seen != uart0->input.read) {
+        if ((uart0->input.buffer[rx_seen] & 0xFF) == 0) {
+            last_delim_cycle = avr->cycle;
             delim_open = 1;
         }
+        rx_seen = (rx_seen + 1) & 63; /* the FIFO holds 64 */
     }
 }
 
@@ -219,7 +227,10 @@ static void run_until(uint64_t target)
     while (avr->cycle < target) {
         int st = avr_run(avr);
         if (st == cpu_Crashed) { crashed = 1; return; }
-        if (avr->pc == 0 && prev_pc != 0) resets++;
+        if (avr->pc == 0 && prev_pc != 0) {
+            resets++;
+            rx_seen = uart0->input.read; /* the reset emptied the FIFO */
+        }
         prev_pc = avr->pc;
         check_rx();
         check_outputs();
@@ -304,6 +315,7 @@ static int handle_command(char *cmd)
                pend_len, (unsigned long long)uart0->cycles_per_byte);
     } else if (strcmp(cmd, "reset") == 0) { /* external reset (DTR pulse): not counted in resets */
         avr_reset(avr);
+        rx_seen = uart0->input.read; /* the reset emptied the FIFO */
         avr->data[0x54] |= 0x02; /* MCUSR.EXTRF */
         ext_resets++;
         fprintf(ctl, "ok\n");

@@ -56,7 +56,8 @@ def test_bench_run_with_the_harness_killed_holds_the_robot_and_ends_link_lost(bu
     # the loop stepped on through the grace (a reconnect in its thread blocked it for seconds):
     # at least half the camera's frames in that time became steps
     assert m["steps_during_loss"] >= 0.5 * grace * 30
-    assert m["events"][-1].endswith("run ended") and "grace" in m["events"][-1]
+    ended = [e for e in m["events"] if e.endswith("run ended")]
+    assert len(ended) == 1 and f"beyond the {grace:g} s grace" in ended[0]
 
 
 def _free_port() -> int:
