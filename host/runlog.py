@@ -101,13 +101,11 @@ def _plain(obj: Any) -> Any:
 
 
 def read_steps(folder: str | Path) -> dict[str, np.ndarray]:
-    """The step CSV as columns of floats (empty cells → NaN)."""
+    """The step CSV as columns of floats (NaN where empty), complete rows only
+    (:func:`host.steps_table.read_step_table` says what it left out)."""
+    from host.steps_table import read_step_table
+
     path = Path(folder) / "steps.csv"
     if not path.is_file():
         raise FileNotFoundError(f"'{folder}' is not a run folder (no steps.csv): give the folder a run wrote")
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [r for r in reader if len(r) == len(header)]
-    data = np.array([[float(v) if v not in ("", "nan") else np.nan for v in r] for r in rows]).reshape(-1, len(header))
-    return {name: data[:, i] for i, name in enumerate(header)}
+    return read_step_table(path).columns

@@ -71,7 +71,8 @@ def test_html_page_is_self_contained_and_carries_the_figures(runs: dict[str, Pat
     assert src is not None
     picture = cv2.imdecode(np.frombuffer(base64.b64decode(src.group(1)), np.uint8), cv2.IMREAD_COLOR)
     assert picture.shape == cv2.imread(str(out.with_suffix(".png"))).shape
-    assert picture.shape[1] > 900  # two columns side by side
+    # the runs overlaid in one column of panels, their headline figures side by side
+    assert re.search(rf"<th></th><th>{runs['vision'].name}</th><th>{runs['state'].name}</th>", page)
     for folder in runs.values():
         rms_mm = 1e3 * json.loads((folder / "summary.json").read_text())["rms_position_error_m"]
         assert f"{rms_mm:.3g}" in page and folder.name in page
