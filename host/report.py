@@ -192,11 +192,32 @@ def draw_runs(runs: Sequence[RunRecord], out_png: str | Path) -> Path:
                                 color="0.88", lw=0, zorder=0)
     heading = single.title if single is not None else f"{len(runs)} runs: " + ", ".join(r.folder.name for r in runs)
     axes[0, 0].set_title(f"{heading}\n{axes[0, 0].get_title()}", fontsize=10)
-    fig.tight_layout()
+    _fixed_layout(fig, len(panels))
     out = Path(out_png)
     fig.savefig(out, dpi=80)
     plt.close(fig)
     return out
+
+
+def _fixed_layout(fig, rows: int, panel_in: float = 3.6) -> None:  # noqa: ANN001
+    """Margins in inches, set once, and the titles at a fixed height: tight_layout and the
+    automatic title placement measure every tick label first, which took two thirds of a long
+    run's report (the panels' labels are alike, so fixed room fits them)."""
+    for ax in fig.axes:
+        ax.set_title(ax.get_title(), y=1.0, fontsize=ax.title.get_fontsize())
+    height = rows * panel_in
+    fig.subplots_adjust(left=0.85 / fig.get_figwidth(), right=1 - 0.15 / fig.get_figwidth(),
+                        bottom=0.55 / height, top=1 - 0.55 / height, hspace=0.95 / (panel_in - 0.95))
+
+
+def _log_scale(ax, scale: str, **kwargs) -> None:  # noqa: ANN001
+    """A log axis with plain-text labels and no minor ticks: the default 10^k labels go
+    through mathtext's parser, and minor ticks are hundreds of artists (a third of drawing)."""
+    from matplotlib.ticker import FuncFormatter, NullLocator
+
+    ax.set_yscale(scale, **kwargs)
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.yaxis.set_minor_locator(NullLocator())
 
 
 def _colour(runs: Sequence[RunRecord], i: int, component: int = 0) -> str:
@@ -261,7 +282,7 @@ def _errors(ax, runs: Sequence[RunRecord], tag: str) -> bool:  # noqa: ANN001
                   lw=0.9, label=_label(runs, run, "|e|"))
     what = "position errors" if len(runs) == 1 else "position error |e|"
     ax.set_title(f"{tag} {what}{' (grey: motion held)' if len(runs) == 1 else ''}"), ax.set_ylabel("m")
-    ax.set_yscale("symlog", linthresh=1e-3), ax.legend(fontsize=8)
+    _log_scale(ax, "symlog", linthresh=1e-3), ax.legend(fontsize=8)
     return True
 
 
@@ -280,7 +301,7 @@ def _estimator_error(ax, runs: Sequence[RunRecord], tag: str) -> bool:  # noqa: 
                   label=_label(runs, run, "estimate − newest measurement"))
     ax.set_title(f"{tag} estimator error against the truth" if truth
                  else f"{tag} estimator against the camera (no truth on the bench)")
-    ax.set_ylabel("mm"), ax.set_yscale("symlog", linthresh=0.1), ax.legend(fontsize=8)
+    ax.set_ylabel("mm"), _log_scale(ax, "symlog", linthresh=0.1), ax.legend(fontsize=8)
     return True
 
 
@@ -295,7 +316,7 @@ def _torques(ax, runs: Sequence[RunRecord], tag: str) -> bool:  # noqa: ANN001
 
 def _sliding(ax, runs: Sequence[RunRecord], tag: str) -> bool:  # noqa: ANN001
     _plot_triple(ax, runs, "s", "s_")
-    ax.set_title(f"{tag} sliding variables (Fig. 5)"), ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_title(f"{tag} sliding variables (Fig. 5)"), _log_scale(ax, "symlog", linthresh=1e-2)
     return True
 
 
@@ -340,7 +361,7 @@ def _latency(ax, runs: Sequence[RunRecord], tag: str) -> bool:  # noqa: ANN001
             ax.stairs(counts, bins, color=colour, ls=style, lw=1.5, label=f"{label}: p50 {p50:.2f}, p99 {p99:.2f} ms")
     ax.set_title(f"{tag} latency"), ax.set_xlabel("ms"), ax.set_ylabel("steps")
     if drawn:
-        ax.set_yscale("log"), ax.legend(fontsize=8)
+        _log_scale(ax, "log"), ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no latency recorded", ha="center", va="center", transform=ax.transAxes)
     return False
@@ -495,7 +516,7 @@ def draw_sweep(sweep: Sweep, out_png: str | Path) -> Path:
     axes[0, 0].set_title(f"sweep {sweep.folder.name}: {len(sweep.rows)} runs over {', '.join(sweep.keys)}"
                          + (f" ({sum(sweep.failed(r) for r in sweep.rows)} failed)" if len(ok) < len(sweep.rows) else ""),
                          fontsize=10)
-    fig.tight_layout()
+    _fixed_layout(fig, len(metrics), 3.0)
     out = Path(out_png)
     fig.savefig(out, dpi=80)
     plt.close(fig)
