@@ -137,19 +137,20 @@ class LoggedPacer:
 
     def __init__(self, clock: Clock, t0_s: float, step_times_s: np.ndarray, end_s: float) -> None:
         self.clock, self.t0_s = clock, t0_s
-        self.times = [float(t) for t in step_times_s] + [float(end_s)]
+        # one float64 array (8 bytes a step), not a list of Python floats (32 a step)
+        self.times = np.append(np.asarray(step_times_s, dtype=float), float(end_s))
         self._k = 0
 
     def wait(self) -> bool:
         if self._k >= len(self.times):
             return False
-        self.clock.sleep_until(self.t0_s + self.times[self._k])
+        self.clock.sleep_until(self.t0_s + float(self.times[self._k]))
         self._k += 1
         return True
 
     def next_step_s(self) -> float:
         """Clock time of the step after the current one."""
-        return self.t0_s + self.times[self._k] if self._k < len(self.times) else math.inf
+        return self.t0_s + float(self.times[self._k]) if self._k < len(self.times) else math.inf
 
 
 class LoggedLink:
