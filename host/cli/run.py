@@ -266,6 +266,7 @@ def drive(spec: RunSpec, ends, folder: Path | None, attach=None, progress_label:
     loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
                                   max_speed_m_s=scenario.max_speed_m_s or 1e9,
+                                  settling_band_m=scenario.settling_band_m,
                                   link_lost_grace_s=scenario.link_lost_grace_s),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(spec.controller, profile.geometry, gains, period),
