@@ -55,16 +55,18 @@ def test_every_frame_the_link_sends_starts_with_the_delimiter():
     clock = VirtualClock()
     model = FirmwareModel(clock)
     tap = _Tap(model.transport)
-    link = ProtocolLink(tap, LinkConfig(), clock)
+    link = ProtocolLink(tap, LinkConfig(telemetry_period_ms=0), clock)  # telemetry on request only
     link.connect()
     link.arm()
     for _ in range(5):
         link.send_duty(WheelDuty(0.3, -0.3))
         clock.sleep_until(clock.now_s() + 0.01)
     link.ping()
+    tel = link.request_telemetry()
+    sent = len(tap.writes)
     link.close()
-    assert len(tap.writes) >= 10  # hello, config, stop, arm, 5 SET_PWM, ping, stop
+    assert sent >= 10  # hello, config, stop, arm, 5 SET_PWM, ping, get telemetry
     assert all(w[:1] == b"\x00" and w[-1:] == b"\x00" and b"\x00" not in w[1:-1] for w in tap.writes)
     # ... and the firmware took every one of them, with no error (an empty frame is nothing)
-    assert model.core.rx_ok == len(tap.writes)
-    assert model.core.err_frame == model.core.err_crc == 0
+    assert tel.error_counters["rx_ok"] == sent
+    assert tel.error_counters["frame"] == tel.error_counters["crc"] == 0
