@@ -421,8 +421,12 @@ def _cell(value: Any, scale: float | None) -> str:
 # -------------------------------------------------------------------------------- sweep
 SWEEP_FILE = "sweep.csv"
 # what a sweep's panels show, when sweep.csv has them
-SWEEP_METRICS = ("rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
+SWEEP_METRICS = ("rms_steady_m", "max_steady_m", "settling_time_s", "chattering_steady_nm_per_s",
+                 "rms_position_error_m", "max_position_error_m", "chattering_nm_per_s", "k_hat_max",
                  "saturated_fraction", "estimator_rms_m", "latency_ms_p99")
+SWEEP_LABELS = {"rms_steady_m": ("RMS error, steady", 1e3, "mm"), "max_steady_m": ("max error, steady", 1e3, "mm"),
+                "settling_time_s": ("settling time", 1.0, "s"),
+                "chattering_steady_nm_per_s": ("chattering, steady", 1.0, "N·m/s")}
 
 
 @dataclass
@@ -436,6 +440,14 @@ class Sweep:
 
     def failed(self, row: dict[str, str]) -> bool:
         return bool((row.get("error") or "").strip())
+
+    @property
+    def group_keys(self) -> list[str]:
+        """What tells the lines apart: the other override keys, and the run's own choices that
+        vary (``host sweep --controller a,b`` puts the controller among the summary keys)."""
+        varying = [k for k in ("controller", "scenario", "feedback")
+                   if k not in self.keys and len({r.get(k, "") for r in self.rows}) > 1]
+        return self.keys[1:] + varying
 
 
 def load_sweep(folder: str | Path) -> Sweep:
@@ -483,13 +495,13 @@ def draw_sweep(sweep: Sweep, out_png: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    x_key, group_keys = sweep.keys[0], sweep.keys[1:]
+    x_key, group_keys = sweep.keys[0], sweep.group_keys
     ok = [r for r in sweep.rows if not sweep.failed(r)]
     metrics = [m for m in SWEEP_METRICS if any(math.isfinite(_number(r.get(m))) for r in ok)] or ["rms_position_error_m"]
     positions, ticks = _sweep_axis([r.get(x_key, "") for r in sweep.rows])
     groups = list(dict.fromkeys(tuple(r.get(k, "") for k in group_keys) for r in sweep.rows))
     fig, axes = plt.subplots(len(metrics), 1, figsize=(7.5, 3.0 * len(metrics)), squeeze=False)
-    units = {key: (label, scale, unit) for key, label, scale, unit in HEADLINE}
+    units = {**{key: (label, scale, unit) for key, label, scale, unit in HEADLINE}, **SWEEP_LABELS}
     for row, metric in enumerate(metrics):
         ax = axes[row, 0]
         label, scale, unit = units.get(metric, (metric, 1.0, ""))
@@ -513,7 +525,7 @@ def draw_sweep(sweep: Sweep, out_png: str | Path) -> Path:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
     axes[-1, 0].set_xlabel(x_key)
-    axes[0, 0].set_title(f"sweep {sweep.folder.name}: {len(sweep.rows)} runs over {', '.join(sweep.keys)}"
+    axes[0, 0].set_title(f"sweep {sweep.folder.name}: {len(sweep.rows)} runs over {', '.join(sweep.keys + group_keys[len(sweep.keys) - 1:])}"
                          + (f" ({sum(sweep.failed(r) for r in sweep.rows)} failed)" if len(ok) < len(sweep.rows) else ""),
                          fontsize=10)
     _fixed_layout(fig, len(metrics), 3.0)
@@ -527,16 +539,17 @@ def write_sweep_html(sweep: Sweep, png: Path, out_html: str | Path) -> Path:
     """The picture inlined and every row: swept values, seed, headline figures, stop, error
     (the best of each figure in bold)."""
     image = base64.b64encode(Path(png).read_bytes()).decode("ascii")
-    units = {key: (label, scale, unit) for key, label, scale, unit in HEADLINE}
+    units = {**{key: (label, scale, unit) for key, label, scale, unit in HEADLINE}, **SWEEP_LABELS}
     figures = [m for m in SWEEP_METRICS if any(math.isfinite(_number(r.get(m))) for r in sweep.rows)]
     best = {m: np.nanmin([_number(r.get(m)) for r in sweep.rows if not sweep.failed(r)] or [math.nan])
             for m in figures}
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in sweep.keys) + "<th>seed</th>" + "".join(
+    shown = sweep.keys + [k for k in sweep.group_keys if k not in sweep.keys]
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in shown) + "<th>seed</th>" + "".join(
         f"<th>{html.escape(units.get(m, (m,))[0])}{' [' + units[m][2] + ']' if m in units and units[m][2] else ''}</th>"
         for m in figures) + "<th>stop</th><th>error</th>"
     body = []
     for r in sweep.rows:
-        cells = [html.escape(r.get(k, "")) for k in sweep.keys] + [html.escape(r.get("seed", ""))]
+        cells = [html.escape(r.get(k, "")) for k in shown] + [html.escape(r.get("seed", ""))]
         for m in figures:
             v = _number(r.get(m))
             text = html.escape(_cell(v, units.get(m, (m, 1.0))[1] or 1.0)) if math.isfinite(v) else "—"

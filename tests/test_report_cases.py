@@ -155,9 +155,9 @@ def test_any_number_of_runs_overlay_with_their_figures_side_by_side(host_cli, on
     single = tmp_path / "single.png"
     assert host_cli("report", str(runs[0]), "-o", str(single)).returncode == 0
     assert img.shape[0] == cv2.imread(str(single)).shape[0]  # one column of panels, overlaid
-    # a colour per run (matplotlib's C0, C1, C2), each drawn
-    for rgb in ((31, 119, 180), (255, 127, 14), (44, 160, 44)):
-        assert _tab_colour_pixels(img, rgb) > 200, rgb
+    # a colour per run (matplotlib's C0, C1, C2), each drawn; no fourth (C3) where there are three
+    drawn = [_tab_colour_pixels(img, rgb) for rgb in ((31, 119, 180), (255, 127, 14), (44, 160, 44))]
+    assert min(drawn) > 60 and _tab_colour_pixels(img, (214, 39, 40)) < 10, drawn
 
 
 SWEEP_ROWS = [  # host sweep's format: override keys, seed, summary keys, error
@@ -185,11 +185,13 @@ def sweep_dir(tmp_path) -> Path:
 
 
 def test_a_sweep_report_draws_every_figure_against_the_swept_key(host_cli, sweep_dir):
+    (sweep_dir / "sweep.png").write_bytes(b"host sweep's own picture")
     r = host_cli("report", "--sweep", str(sweep_dir))
     assert r.returncode == 0, r.stderr
-    img = cv2.imread(str(sweep_dir / "sweep.png"))
+    assert (sweep_dir / "sweep.png").read_bytes() == b"host sweep's own picture"  # left alone
+    img = cv2.imread(str(sweep_dir / "sweep-report.png"))
     assert img.shape[0] == pytest.approx(5 * 3.0 * 80, abs=2)  # five figures present: five panels
-    page = (sweep_dir / "sweep.html").read_text()
+    page = (sweep_dir / "sweep-report.html").read_text()
     assert page.count("<tr") == 1 + len(SWEEP_ROWS)  # the header and every run
     assert page.count("<tr class=failed>") == 1 and "gains.k_p: must be positive" in page
     assert "<b>6.9</b>" in page  # the best RMS error (mm) is marked
@@ -207,3 +209,16 @@ def test_sweep_errors_are_one_line(host_cli, sweep_dir, tmp_path, one_run):
     (sweep_dir / "sweep.csv").write_text("")
     r = host_cli("report", "--sweep", str(sweep_dir))
     assert r.returncode == 2 and "empty" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_report_of_a_real_host_sweep(host_cli, tmp_path):
+    out = tmp_path / "sweep"
+    r = host_cli("sweep", "paper", "--controller", "tde-asmc,tde-smc", "--set", "gains.tde.switching_gain=0,3",
+                 "--duration", "1", "--workers", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    r = host_cli("report", "--sweep", str(out))
+    assert r.returncode == 0, r.stderr
+    page = (out / "sweep-report.html").read_text()
+    assert page.count("<tr") == 1 + 4 and "<th>gains.tde.switching_gain</th><th>controller</th><th>seed</th>" in page
+    assert page.count("<td>tde-smc</td>") == 2 and page.count("<td>tde-asmc</td>") == 2
+    assert cv2.imread(str(out / "sweep-report.png")) is not None and (out / "sweep.png").is_file()

@@ -2,7 +2,8 @@
 --sweep DIR``: the report of a sweep (``host sweep``'s DIR/sweep.csv).
 
 Writes ``report.png`` and ``report.html`` (one self-contained page) in the first run's
-folder (``sweep.png`` / ``sweep.html`` in DIR for a sweep), or where ``-o`` says (``-o
+folder (``sweep-report.png`` / ``sweep-report.html`` in DIR for a sweep: ``host sweep``'s own
+``sweep.png`` stays), or where ``-o`` says (``-o
 FILE.png`` or ``-o FILE.html``: the other beside it). A cut, header-only or summary-less log
 is drawn with a warning; an empty one is an error (exit status 2).
 """
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("give run folders or --sweep DIR, not both")
     if not args.sweep and not args.runs:
         raise CliError("give a run folder (or several to overlay), or --sweep DIR")
-    default = Path(args.sweep) / "sweep.png" if args.sweep else Path(args.runs[0]) / "report.png"
+    default = Path(args.sweep) / "sweep-report.png" if args.sweep else Path(args.runs[0]) / "report.png"
     out = Path(args.output) if args.output else default
     if out.suffix.lower() not in (".png", ".html"):
         raise CliError(f"-o {out}: the report is a .png or an .html file")
