@@ -262,6 +262,19 @@ class ProtocolLink:
             except Exception:  # noqa: BLE001 - closing a dead port must not raise
                 pass
 
+    def release(self) -> None:
+        """Release the port without sending anything (a link that never connected). The reader
+        thread is joined first: while it waits in a read the port stays open (and locked)."""
+        self._closed = True
+        self._closed_event.set()
+        for thread in (self._reader, self._reconnector):
+            if thread is not None and thread is not threading.current_thread():
+                thread.join(timeout=1.0)
+        try:
+            self._t.close()
+        except Exception:  # noqa: BLE001 - closing a dead port must not raise
+            pass
+
     # ------------------------------------------------------------------ extras
     def resync(self) -> LinkInfo:
         """Redo the handshake (banner, version, configuration; disarmed): after the firmware
@@ -669,11 +682,7 @@ def open_link(port_url: str, config: LinkConfig, clock: _Clock, *, threaded: boo
         try:
             link.connect()
         except BaseException:
-            link._closed = True  # nothing to stop: we never got through
-            try:
-                transport.close()
-            finally:
-                pass
+            link.release()  # nothing to stop: we never got through
             raise
     return link
 
