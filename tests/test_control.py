@@ -148,3 +148,23 @@ def test_kinematic_law_with_its_tuned_speed_loop_settles_on_the_paper_circle(hos
     with the old fixed 0.5 N·m·s/rad proportional loop it lagged by 42 mm)."""
     s = _run(host_cli, "kinematic", duration="6")
     assert s["settled"] and s["rms_steady_m"] < 3e-3
+
+
+@pytest.mark.slow
+def test_paper_80_s_steady_state_against_the_frontier_as_documented(host_cli):
+    """docs/controller.md, 'The paper scenario against the frontier' (80 s, after 62.5 s): tde-asmc
+    0.88 µm at 289 N·m/s; tde-smc K = 7.5 10.5 µm at 35 370 N·m/s; K = 0.05 2.06 µm at 287 N·m/s.
+    Tolerances: ±20 % on the µm errors, ±10 % on the chattering."""
+    def run(controller, *extra):
+        r = host_cli("run", "--sim", "--scenario", "paper", "--controller", controller, "--json",
+                     "--log", f"/tmp/pytest-paper80-{controller}-{'-'.join(extra)}", *extra)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    asmc, smc = run("tde-asmc"), run("tde-smc")
+    assert asmc["duration_s"] == pytest.approx(80.0) and asmc["settle_s"] == 62.5
+    assert asmc["rms_position_error_m"] == pytest.approx(0.88e-6, rel=0.2)
+    assert asmc["chattering_nm_per_s"] == pytest.approx(289, rel=0.1)
+    assert smc["rms_position_error_m"] == pytest.approx(10.5e-6, rel=0.2)
+    assert smc["chattering_nm_per_s"] == pytest.approx(35370, rel=0.1)
+    assert asmc["k_hat_mean_after_settle"] == pytest.approx(0.05, abs=1e-3)  # at its floor: a constant-gain law there
