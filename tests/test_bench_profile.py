@@ -17,8 +17,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def host(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "host.cli", *argv], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    """The command in this process (no interpreter start-up: these are quick commands)."""
+    import contextlib
+    import io
+
+    from host.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(list(argv))
+    return subprocess.CompletedProcess(list(argv), status, out.getvalue(), err.getvalue())
 
 
 def test_init_bench_writes_a_commented_profile_that_reads_back_and_is_never_overwritten(tmp_path):
@@ -121,5 +129,39 @@ def test_calibrate_colour_reads_and_writes_the_profiles_calibration_folder(tmp_p
 
 def test_run_bench_refuses_sim(tmp_path, calibration_dir):
     bench = _bench(tmp_path, calibration_dir)
-    r = host("run", "--sim", "--bench", str(bench))
+    r = subprocess.run([sys.executable, "-m", "host.cli", "run", "--sim", "--bench", str(bench)], capture_output=True,
+                       text=True, cwd=REPO, timeout=120)
     assert r.returncode == 2 and "--bench" in r.stderr
+
+
+def test_pictures_on_the_command_line_win_over_the_profiles_camera(tmp_path, calibration_dir):
+    """calibrate colour IMAGE --bench: the image is used, not the profile's (absent) camera 7."""
+    import cv2
+
+    from host.interfaces import Pose2D
+    from sim.camera import MarkerRenderer, load_software_camera_config
+
+    bench = _bench(tmp_path, calibration_dir, camera="7")
+    frame = MarkerRenderer(load_software_camera_config(), seed=2).render(0.0, {"robot": Pose2D(0.0, 0.0, 0.0)}, 0)
+    cv2.imwrite(str(tmp_path / "frame.png"), frame.image)
+    assert host("calibrate", "colour", str(tmp_path / "frame.png"), "--at", "0,0,0", "--bench", str(bench)).returncode == 0
+    r = host("calibrate", "colour", "--at", "0,0,0", "--bench", str(bench))  # no image: the profile's camera
+    assert r.returncode == 2 and "camera device 7 cannot be opened" in r.stderr.strip().splitlines()[-1], r.stderr
+
+
+def test_every_key_of_the_profile_reaches_its_run_option_and_flags_win(tmp_path, calibration_dir):
+    """run's options from the profile, paths resolved against its folder, baud through to --baud."""
+    from host.cli import parse_args
+    from host.cli.bench_options import apply_bench
+    from host.cli.run import BENCH_OPTIONS
+
+    bench = _bench(tmp_path, calibration_dir, camera="1", port="socket://127.0.0.1:9", baud=57600, motor="motor.yaml",
+                   scenario="paper", controller="kinematic", view="8765", foxglove="127.0.0.1:8766")
+    args = parse_args(["run", "--bench", str(bench)])
+    apply_bench(args, BENCH_OPTIONS)
+    assert (args.camera, args.port, args.baud, args.calibration, args.motor, args.scenario, args.controller,
+            args.view, args.foxglove) == ("1", "socket://127.0.0.1:9", 57600, str(bench / "cal"),
+                                          str(bench / "motor.yaml"), "paper", "kinematic", "8765", "127.0.0.1:8766")
+    args = parse_args(["run", "--bench", str(bench), "--baud", "9600", "--camera", "0", "--calibration", "elsewhere"])
+    apply_bench(args, BENCH_OPTIONS)
+    assert (args.baud, args.camera, args.calibration, args.port) == (9600, "0", "elsewhere", "socket://127.0.0.1:9")
