@@ -287,6 +287,7 @@ class ScenarioFile(_Model):
     max_speed_m_s: Annotated[float, Field(gt=0, le=100)] | None = None
     sim: SimSection = SimSection()
     settling_band_m: Annotated[float, Field(gt=0, le=10)] = 0.02  # host.metrics: settling time
+    link_lost_grace_s: Annotated[float, Field(gt=0, le=MAX_DURATION_S)] = 10.0  # then stop: link_lost, exit 3
 
     @model_validator(mode="after")
     def _between_keys(self) -> "ScenarioFile":

@@ -93,6 +93,7 @@ static long long run_need = -1; /* lockstep: bytes the host wrote before the cur
 static double wall_s(void);
 static uint64_t last_delim_cycle, last_raise_time;
 static int delim_open;
+static unsigned rx_seen; /* uart0->input.read at the last check: bytes before it were looked at */
 static uint32_t lat[LAT_MAX];
 static int lat_n;
 static uint8_t out_snap[8];
@@ -182,6 +183,7 @@ static void accept_client(void)
     conns++;
     if (dtr_reset) { /* opening the port pulses DTR: external reset, the bootloader runs */
         avr_reset(avr);
+        rx_seen = uart0->input.read; /* the reset emptied the FIFO */
         avr->data[0x54] |= 0x02; /* MCUSR.EXTRF */
         ext_resets++;
     }
@@ -229,10 +231,16 @@ static void check_rx(void)
     if (uart0->rxc_raise_time != last_raise_time) {
         last_raise_time = uart0->rxc_raise_time;
         if (trace) fprintf(stderr, "rxc %llu now %llu head %02x n %d\n", (unsigned long long)last_raise_time, (unsigned long long)avr->cycle, uart0->input.read != uart0->input.write ? uart0->input.buffer[uart0->input.read] & 0xFF : 0x100, (int)((uart0->input.write - uart0->input.read) & 63));
-        if (uart0->input.read != uart0->input.write && (uart0->input.buffer[uart0->input.read] & 0xFF) == 0) {
-            last_delim_cycle = uart0->rxc_raise_time;
+    }
+    /* every byte the firmware took from the UART since the last check: simavr hands over up to
+     * two a RXC, so looking only at the byte under RXC misses every other delimiter (a frame
+     * sent behind a leading 0x00 has an even length and its closing 0x00 is the one missed) */
+    while (rx_seen != uart0->input.read) {
+        if ((uart0->input.buffer[rx_seen] & 0xFF) == 0) {
+            last_delim_cycle = avr->cycle;
             delim_open = 1;
         }
+        rx_seen = (rx_seen + 1) & 63; /* the FIFO holds 64 */
     }
 }
 
@@ -262,7 +270,10 @@ static void run_until(uint64_t target)
     while (avr->cycle < target) {
         int st = avr_run(avr);
         if (st == cpu_Crashed) { crashed = 1; return; }
-        if (avr->pc == avr->reset_pc && prev_pc != avr->reset_pc) resets++;
+        if (avr->pc == avr->reset_pc && prev_pc != avr->reset_pc) {
+            resets++;
+            rx_seen = uart0->input.read; /* the reset emptied the FIFO */
+        }
         prev_pc = avr->pc;
         check_rx();
         check_outputs();
@@ -352,6 +363,7 @@ static int handle_command(char *cmd)
                pend_len, (unsigned long long)uart0->cycles_per_byte);
     } else if (strcmp(cmd, "reset") == 0) { /* external reset (DTR pulse): not counted in resets */
         avr_reset(avr);
+        rx_seen = uart0->input.read; /* the reset emptied the FIFO */
         avr->data[0x54] |= 0x02; /* MCUSR.EXTRF */
         ext_resets++;
         fprintf(ctl, "ok\n");

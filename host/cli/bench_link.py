@@ -24,7 +24,7 @@ from typing import Any, Optional
 
 from host.clock import VirtualClock, WallClock
 from host.interfaces import WheelDuty
-from host.link import LinkConfig, ProtocolLink, open_link
+from host.link import RESYNC, LinkConfig, ProtocolLink, open_link
 from host.link import protocol as P
 from host.cli import count, positive
 
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from host.link.baud import DEFAULT_BAUD
 
     args.baud = args.baud or DEFAULT_BAUD
-    frame_bytes = len(P.set_pwm(1, 0, 0))
+    frame_bytes = len(RESYNC + P.set_pwm(1, 0, 0))  # the link sends each frame behind a delimiter
     baud_actual, limit = _wire_limit(args.baud, frame_bytes)
     cfg = LinkConfig(baudrate=args.baud, reply_timeout_s=0.5, telemetry_period_ms=0)
     fw = None

@@ -9,8 +9,10 @@ The CLI composes the parts: the runtime (:mod:`host`) never imports :mod:`sim`.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +46,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="seconds to run (default: the scenario's)")
     p.add_argument("--period", type=number(MIN_PERIOD_S, MAX_PERIOD_S, unit="s"), metavar="S",
                    help="control period in seconds (default: the scenario's)")
+    p.add_argument("--link-grace", type=positive(MAX_DURATION_S, "s"), metavar="SECONDS",
+                   help="end the run (exit 3) when the link stays lost this long while it reconnects "
+                        "(default: the scenario's link_lost_grace_s, 10 s)")
     p.add_argument("--seed", type=count(0, 2**32 - 1), default=0, help="sim random seed (default 0)")
     p.add_argument("--log", metavar="DIR", help="run folder to create (default: runs/<time>-<scenario>-<controller>)")
     p.add_argument("--force", action="store_true", help="replace the run already in --log DIR")
@@ -236,6 +241,11 @@ def resolve_spec(args: argparse.Namespace) -> RunSpec:
     # an option given is used as given (its type checked the range): never a silent substitute
     period = args.period if args.period is not None else scenario.control_period_s
     duration = args.duration if args.duration is not None else scenario.duration_s
+    grace = getattr(args, "link_grace", None)
+    if grace is not None:
+        if not (math.isfinite(grace) and grace > 0):
+            raise CliError(f"--link-grace {grace:g}: give a finite number of seconds above 0")
+        scenario = dataclasses.replace(scenario, link_lost_grace_s=grace)
     profile = _named(load_profile, scenario.robot, args.scenario, "robot")
     gains = load_gains(args.gains) if args.gains else _named(load_gains, scenario.gains, args.scenario, "gains")
     check_run(scenario, profile, period, duration, str(args.scenario))  # rules between the files
@@ -372,7 +382,8 @@ def _drive_logged(spec: RunSpec, ends, folder: Path, run_log, trajectory, attach
     loop = ControlLoop(LoopConfig(period, spec.duration_s, scenario.settle_s, scenario.arena,
                                   latency_budget_ms=scenario.latency_budget_ms,
                                   max_speed_m_s=scenario.max_speed_m_s or 1e9,
-                                  settling_band_m=scenario.settling_band_m),
+                                  settling_band_m=scenario.settling_band_m,
+                                  link_lost_grace_s=scenario.link_lost_grace_s),
                        ends.clock, ends.pacer, ends.estimator,
                        lambda: make_controller(spec.controller, profile.geometry, gains, period),
                        Actuation(spec.host_actuator), ends.link, trajectory, profile.geometry, run_log,
