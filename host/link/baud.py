@@ -44,7 +44,7 @@ def listen(port_url: str, baud: int, timeout_s: float = 2.5) -> Listening:
     """Open ``port_url`` at ``baud``, send HELLO every 0.25 s until INFO arrives or ``timeout_s``
     passes, and count what came back. Raises the link's one-line ``LinkFailure`` (an OSError)
     when the port cannot be opened."""
-    from host.link.link import LinkConfig, LinkFailure, open_serial
+    from host.link.link import RESYNC, LinkConfig, LinkFailure, open_serial
 
     transport = open_serial(port_url, LinkConfig(baudrate=baud, read_timeout_s=0.05))
     decoder = P.FrameDecoder()
@@ -55,7 +55,7 @@ def listen(port_url: str, baud: int, timeout_s: float = 2.5) -> Listening:
         while time.monotonic() < deadline:
             if time.monotonic() >= next_hello:
                 seq += 1
-                transport.write(P.hello(seq))
+                transport.write(RESYNC + P.hello(seq))  # behind a delimiter, as the link sends
                 next_hello = time.monotonic() + 0.25
             data = transport.read(max(1, transport.in_waiting))
             rx_bytes += len(data)
