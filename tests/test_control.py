@@ -158,7 +158,7 @@ def test_paper_80_s_steady_state_against_the_frontier_as_documented(host_cli):
     Tolerances: ±20 % on the µm errors, ±10 % on the chattering."""
     def run(controller, *extra):
         r = host_cli("run", "--sim", "--scenario", "paper", "--controller", controller, "--json",
-                     "--log", f"/tmp/pytest-paper80-{controller}-{'-'.join(extra)}", *extra)
+                     "--log", f"/tmp/pytest-paper80-{controller}-{'-'.join(extra)}", *extra, "--force")
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout.strip().splitlines()[-1])
 
