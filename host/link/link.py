@@ -250,23 +250,15 @@ class ProtocolLink:
         try:
             self.stop()
         finally:
-            self._closed = True
-            self._closed_event.set()
-            with self._cond:
-                self._cond.notify_all()
-            for thread in (self._reader, self._reconnector):
-                if thread is not None and thread is not threading.current_thread():
-                    thread.join(timeout=1.0)
-            try:
-                self._t.close()
-            except Exception:  # noqa: BLE001 - closing a dead port must not raise
-                pass
+            self.release()
 
     def release(self) -> None:
         """Release the port without sending anything (a link that never connected). The reader
         thread is joined first: while it waits in a read the port stays open (and locked)."""
         self._closed = True
         self._closed_event.set()
+        with self._cond:  # wake anyone waiting for a reply: the link is closed
+            self._cond.notify_all()
         for thread in (self._reader, self._reconnector):
             if thread is not None and thread is not threading.current_thread():
                 thread.join(timeout=1.0)
