@@ -35,6 +35,8 @@ import numpy as np
 
 from host.vision.geometry import CameraModel
 from host.vision.marker import HsvBounds, RobotMarker
+from host.vision.native_window import (WIN_EMPTY, WIN_ERROR, WIN_GENERAL, WIN_MEASURED, WIN_NO_WEIGHT, NativeWindow,
+                                       load_window)
 
 log = logging.getLogger(__name__)
 
@@ -164,9 +166,11 @@ SupportCache = dict  # (crop h, w, blob box) -> (support, ring) masks
 def _support_masks(h: int, w: int, bbox: tuple[int, int, int, int], cache: SupportCache | None) -> tuple[np.ndarray, np.ndarray]:
     """The blob's bounding ellipse grown by 2 px, and its complement, in an h x w crop.
 
-    Drawing an ellipse is ~2x cheaper than a dilation and, unlike a square kernel, stays
-    off the plate's edge beside the disc. While tracking, a patch's box barely changes
-    from frame to frame, so the masks come from a small cache most of the time.
+    An ellipse, unlike a dilation with a square kernel, stays off the plate's edge beside the
+    disc. It is analytic (pixel centres inside ((x - cx) / ax)^2 + ((y - cy) / ay)^2 <= 1, in
+    doubles), so the compiled window (host/native/window.c) draws exactly the same one. While
+    tracking, a patch's box barely changes from frame to frame, so the masks come from a small
+    cache most of the time.
     """
     key = (h, w) + tuple(bbox)
     if cache is not None:
@@ -174,8 +178,10 @@ def _support_masks(h: int, w: int, bbox: tuple[int, int, int, int], cache: Suppo
         if hit is not None:
             return hit
     bx, by, bw, bh = bbox
-    support = np.zeros((h, w), np.uint8)
-    cv2.ellipse(support, ((bx + (bw - 1) * 0.5, by + (bh - 1) * 0.5), (bw + 4.0, bh + 4.0), 0.0), 255, -1)
+    xs = (np.arange(w) - (bx + (bw - 1) * 0.5)) / ((bw + 4.0) * 0.5)
+    ys = (np.arange(h) - (by + (bh - 1) * 0.5)) / ((bh + 4.0) * 0.5)
+    inside = ys[:, None] * ys[:, None] + xs[None, :] * xs[None, :] <= 1.0
+    support = np.where(inside, np.uint8(255), np.uint8(0))
     masks = (support, cv2.bitwise_not(support))
     if cache is not None:
         if len(cache) > 256:
@@ -301,6 +307,28 @@ def _shape_quality(w_px: int, h_px: int, count_px: int | None) -> float:
     return q
 
 
+def _patch_box(x0: int, y0: int, x1: int, y1: int, pu: float, pv: float, r: float,
+               margin_px: float) -> tuple[int, int, int, int] | None:
+    """A patch's own box inside the window [x0, x1) x [y0, y1), in window pixels (keeps
+    look-alikes near the other patch out); None when it is too small."""
+    hb = (r if r > 0 else 8.0) + margin_px + 4.0
+    bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
+    bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
+    if bx1 - bx0 < 3 or by1 - by0 < 3:
+        return None
+    return bx0, by0, bx1, by1
+
+
+def _observation(image: np.ndarray, u: float, v: float, area: float, bx: int, by: int, bw: int, bh: int,
+                 exp: float | None, colour: tuple[float, float, float] | None) -> PatchObservation:
+    """A patch observation with its shape quality (blob box ``bx, by, bw, bh`` in image pixels)."""
+    q = _shape_quality(bw, bh, area)
+    h, w = image.shape[:2]
+    if bx <= 0 or by <= 0 or bx + bw >= w or by + bh >= h:
+        q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
+    return PatchObservation((u, v), area, exp, q, colour)
+
+
 def _predict(uv: list[Point], vel: list[Point] | None, dt_s: float) -> list[Point]:
     if vel is None or dt_s <= 0.0:
         return list(uv)
@@ -343,7 +371,10 @@ class MarkerTracker:
     background colours behind the soft centroid are re-measured every few frames only).
     """
 
-    def __init__(self, marker: RobotMarker, model: CameraModel | None, config: TrackerConfig | None = None) -> None:
+    def __init__(self, marker: RobotMarker, model: CameraModel | None, config: TrackerConfig | None = None,
+                 native: bool | None = None) -> None:
+        """``native``: measure windows with the compiled helper (True: required, False: the
+        OpenCV calls from Python, None: the helper when it is built and not switched off)."""
         self.marker = marker
         self.config = config or TrackerConfig()
         self.scale = ScaleMap(model, marker.height_m)
@@ -356,8 +387,13 @@ class MarkerTracker:
         self._two = marker.rear is not None
         self._radii_m = [p.radius_m for p in marker.patches]
         self._spacing_m = marker.spacing_m
-        # colour projection of the soft centroid per patch: (k, frames since measured)
-        self._kcache: list[tuple[np.ndarray, int] | None] = [None] * len(self.bounds)
+        # colour projection of the soft centroid per patch: (k as 4 floats, frames since
+        # measured, k as the 1x4 float32 matrix cv2.transform takes or None until needed)
+        self._kcache: list[tuple[tuple[float, ...], int, np.ndarray | None] | None] = [None] * len(self.bounds)
+        self._native: NativeWindow | None = None if native is False else load_window(self.bounds)
+        if native and self._native is None:
+            raise RuntimeError("the compiled tracker window is not available (build it with 'make setup')")
+        self._frame_c: tuple | None = None  # (buffer, pointer at the search region's origin) during a call
         roi = self.config.roi_px
         if roi is not None:
             x, y, w, h = (int(v) for v in roi)
@@ -418,14 +454,34 @@ class MarkerTracker:
                 o.uv_px = (o.uv_px[0] + ox, o.uv_px[1] + oy)
         return res
 
+    @property
+    def native(self) -> bool:
+        """Whether windows are measured by the compiled helper."""
+        return self._native is not None
+
+    def _bind(self, image: np.ndarray) -> np.ndarray:
+        """The search region's view; the compiled helper gets a pointer to it."""
+        view = self._view(image)
+        if self._native is not None:
+            self._frame_c = self._native.frame(image, self._ox, self._oy)
+        return view
+
     def acquire(self, image: np.ndarray) -> TrackResult | None:
         """Whole-frame search without touching the track state (what a lost frame costs)."""
-        return self._to_frame(self._acquire(self._view(image)))
+        try:
+            return self._to_frame(self._acquire(self._bind(image)))
+        finally:
+            self._frame_c = None
 
     def update(self, image: np.ndarray, t_s: float) -> TrackResult:
+        try:
+            return self._update(self._bind(image), t_s)
+        finally:
+            self._frame_c = None
+
+    def _update(self, img: np.ndarray, t_s: float) -> TrackResult:
         tr = self.track
         cfg = self.config
-        img = self._view(image)
         result: TrackResult | None = None
         if tr.status is not TrackStatus.LOST and tr.uv is not None:
             dt = t_s - tr.t_s if tr.t_s is not None else 0.0
@@ -569,15 +625,15 @@ class MarkerTracker:
             # converting 64 columns with SIMD): widen narrow windows.
             x0 = max(0, min(x0 - (_MIN_SIMD_WIDTH_PX - (x1 - x0)) // 2, w - _MIN_SIMD_WIDTH_PX))
             x1 = x0 + _MIN_SIMD_WIDTH_PX
-        win = image[y0:y1, x0:x1]
-        hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
-        obs: list[PatchObservation | None] = []
-        confs: list[float] = []
         lo_g, hi_g = self.config.area_tolerance
-        for i, (pu, pv) in enumerate(pred):
-            o = self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast, lo_g, hi_g)
-            obs.append(o)
-            confs.append(0.0 if o is None else self._patch_confidence(o, i))
+        if self._frame_c is not None:
+            obs = self._measure_patches_native(image, x0, y0, x1, y1, pred, rs, exps, margin_px, fast, lo_g, hi_g)
+        else:
+            win = image[y0:y1, x0:x1]
+            hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
+            obs = [self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast,
+                                       lo_g, hi_g) for i, (pu, pv) in enumerate(pred)]
+        confs = [0.0 if o is None else self._patch_confidence(o, i) for i, o in enumerate(obs)]
         if len(obs) == 1:
             if obs[0] is None:
                 return None
@@ -600,25 +656,101 @@ class MarkerTracker:
             conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, cfg.area_tolerance, cfg.area_limits))
         return min(conf, self._model_match(i, o.area_px, o.expected_area_px, o.bgr))
 
+    def _measure_patches_native(self, image, x0, y0, x1, y1, pred, rs, exps, margin_px, fast, lo_g, hi_g):
+        """All patches of the window in one compiled call (the common case: one disc-sized
+        blob per patch box, measured exactly as :meth:`_measure_patch` does). A box the call
+        leaves to Python (several blobs; too big) goes on with its mask, or the OpenCV path."""
+        nat = self._native
+        jobs = nat.patches
+        refresh = self.config.colour_refresh_frames
+        boxes: list[tuple[int, int, int, int] | None] = []
+        cap = 0
+        n = 0
+        for i, (pu, pv) in enumerate(pred):
+            box = _patch_box(x0, y0, x1, y1, pu, pv, rs[i], margin_px)
+            boxes.append(box)
+            if box is None:
+                continue
+            bx0, by0, bx1, by1 = box
+            p = jobs[n]
+            n += 1
+            p.colour = i
+            p.x0, p.y0, p.x1, p.y1 = x0 + bx0, y0 + by0, x0 + bx1, y0 + by1
+            cap = max(cap, (bx1 - bx0) * (by1 - by0))
+            p.r_px, p.area_lo, p.area_hi = rs[i], lo_g, hi_g
+            cached = self._kcache[i] if fast else None
+            if cached is not None and cached[1] < refresh:
+                p.measure_colour = 0
+                p.k = cached[0]
+            else:
+                p.measure_colour = 1
+        if n:
+            h, w = image.shape[:2]
+            nat.measure(self._frame_c[1], w, h, image.strides[0], n, cap)
+        obs: list[PatchObservation | None] = []
+        j = 0
+        win = hsv = None
+        for i, box in enumerate(boxes):
+            if box is None:
+                obs.append(None)
+                continue
+            p = jobs[j]
+            j += 1
+            status = p.status
+            if status == WIN_MEASURED:
+                if p.measure_colour:
+                    kt = (p.k[0], p.k[1], p.k[2], p.k[3])
+                    self._kcache[i] = (kt, 0, None)
+                    colour = (p.patch_bgr[0], p.patch_bgr[1], p.patch_bgr[2])
+                else:
+                    c = self._kcache[i]
+                    self._kcache[i] = (c[0], c[1] + 1, c[2])
+                    colour = None
+                obs.append(_observation(image, p.u_px, p.v_px, p.area_px, p.x0 + p.bx, p.y0 + p.by, p.bw, p.bh,
+                                        exps[i], colour))
+            elif status == WIN_EMPTY:
+                obs.append(None)
+            elif status == WIN_GENERAL:
+                bx0, by0, bx1, by1 = box
+                mask = nat.mask(j - 1, bx1 - bx0, by1 - by0)
+                obs.append(self._patch_from_mask(image, mask, (p.bx, p.by, p.bw, p.bh), x0 + bx0, y0 + by0, i,
+                                                 pred[i][0], pred[i][1], rs[i], exps[i], fast, lo_g, hi_g))
+            elif status == WIN_ERROR:
+                if win is None:
+                    win = image[y0:y1, x0:x1]
+                    hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
+                obs.append(self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pred[i][0], pred[i][1], rs[i],
+                                               exps[i], margin_px, fast, lo_g, hi_g))
+            else:  # no contrast / no weight: as the Python path, which has advanced the colour cache
+                if p.measure_colour:
+                    if status == WIN_NO_WEIGHT:
+                        self._kcache[i] = ((p.k[0], p.k[1], p.k[2], p.k[3]), 0, None)
+                else:
+                    c = self._kcache[i]
+                    self._kcache[i] = (c[0], c[1] + 1, c[2])
+                obs.append(None)
+        return obs
+
     def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g):
         """One patch in its own box inside the window: blob, soft centroid, observation.
 
         ``r`` sizes the box (from the geometry, or learned), ``exp`` is the area the
         geometry expects (None without one).
         """
-        hb = (r if r > 0 else 8.0) + margin_px + 4.0
-        # this patch's own box inside the window (keeps look-alikes near the other patch out)
-        bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
-        bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
-        if bx1 - bx0 < 3 or by1 - by0 < 3:
+        box = _patch_box(x0, y0, x1, y1, pu, pv, r, margin_px)
+        if box is None:
             return None
+        bx0, by0, bx1, by1 = box
         lo, hi, simple, bgr_space = self._lohi[i]
         src = (win if bgr_space else hsv)[by0:by1, bx0:bx1]
         mask = cv2.inRange(src, lo, hi) if simple else colour_mask(src, self.bounds[i])
         bb = cv2.boundingRect(mask)
         if bb[2] == 0:
             return None
-        ox, oy = x0 + bx0, y0 + by0
+        return self._patch_from_mask(image, mask, bb, x0 + bx0, y0 + by0, i, pu, pv, r, exp, fast, lo_g, hi_g)
+
+    def _patch_from_mask(self, image, mask, bb, ox, oy, i, pu, pv, r, exp, fast, lo_g, hi_g):
+        """The patch from its box's colour mask (``bb`` its bounding box, ``ox, oy`` the box's origin)."""
         bx, by, bw, bh = bb
         box_area = 0.785 * bw * bh  # a disc fills pi/4 of its box
         size = math.pi * r * r
@@ -658,8 +790,10 @@ class MarkerTracker:
         cached = self._kcache[i] if fast else None
         colour = None
         if cached is not None and cached[1] < self.config.colour_refresh_frames:
-            k = cached[0]
-            self._kcache[i] = (k, cached[1] + 1)
+            kt, age, k = cached
+            if k is None:
+                k = np.array([kt], np.float32)
+            self._kcache[i] = (kt, age + 1, k)
         else:
             # Mean, not median: a few floor pixels in the ring shift every weight by the same
             # affine amount, which moves the centroid of a symmetric support by almost nothing.
@@ -673,7 +807,7 @@ class MarkerTracker:
             # saturates to 0..255, which is exactly the clip of the fraction to [0, 1].
             s = 255.0 / dd
             k = np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
-            self._kcache[i] = (k, 0)
+            self._kcache[i] = (tuple(k[0].tolist()), 0, k)
             colour = (pm[0], pm[1], pm[2])
         frac = cv2.transform(crop, k)
         cv2.bitwise_and(frac, support, dst=frac)
@@ -682,11 +816,7 @@ class MarkerTracker:
         if m00 <= 0.0:
             return None
         u, v, area = ox + cx0 + m["m10"] / m00, oy + cy0 + m["m01"] / m00, m00 / 255.0
-        q = _shape_quality(bw, bh, area)
-        h, w = image.shape[:2]
-        if ox + bx <= 0 or oy + by <= 0 or ox + bx + bw >= w or oy + by + bh >= h:
-            q = min(q, 0.3)  # cut by the image border: the centroid is pulled inward
-        return PatchObservation((u, v), area, exp, q, colour)
+        return _observation(image, u, v, area, ox + bx, oy + by, bw, bh, exp, colour)
 
     def _result(self, obs: list[PatchObservation], pred: list[Point] | None, one_disc: str | None,
                 confs: list[float]) -> TrackResult:
@@ -721,12 +851,15 @@ class MarkerTracker:
         cfg = self.config
         f = self.subsample
         h, w = image.shape[:2]
-        # nearest-neighbour resize: 4x cheaper than a strided numpy copy, no colour mixing
-        small = image if f == 1 else cv2.resize(image, (w // f, h // f), interpolation=cv2.INTER_NEAREST)
-        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if self._needs_hsv else small
-        blobs = []
-        for i, b in enumerate(self.bounds):
-            blobs.append(self._plausible(_blobs(colour_mask(small if b.space == "bgr" else hsv, b)), 0, 0, f, i))
+        masks = None
+        if self._frame_c is not None:  # subsample, HSV and every colour box in one compiled pass
+            masks = self._native.subsample_masks(self._frame_c[1], image.strides[0], w, h, w // f, h // f)
+        if masks is None:
+            # nearest-neighbour resize: 4x cheaper than a strided numpy copy, no colour mixing
+            small = image if f == 1 else cv2.resize(image, (w // f, h // f), interpolation=cv2.INTER_NEAREST)
+            hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if self._needs_hsv else small
+            masks = [colour_mask(small if b.space == "bgr" else hsv, b) for b in self.bounds]
+        blobs = [self._plausible(_blobs(masks[i]), 0, 0, f, i) for i in range(len(self.bounds))]
         tr = self.track
         seed = None
         if cfg.seed_px is not None and tr.models is None:

@@ -6,7 +6,8 @@
   sim/plant.py) and the firmware model: the board's own state machine and frame decoder
   (firmware/lib/fwcore, firmware/lib/protocol) behind a simulated wire (fwsim.c).
 * ``host.native._host_native``: the run log's CSV row formatter (host/native/rowfmt.c), which
-  its writer thread calls with the GIL released.
+  its writer thread calls with the GIL released, and the tracker's window measurement
+  (host/native/window.c: HSV, colour box, blob box, soft centroid in one call per window).
 """
 
 from __future__ import annotations
@@ -51,6 +52,32 @@ HOST_CDEF = """
 size_t rowfmt_csv(const double *values, size_t rows, size_t cols, char *out, size_t cap);
 """
 
+# -- the tracker's window (host/native/window.c, host/vision/native_window.py) --
+WINDOW_CDEF = """
+typedef struct { uint8_t lo[3], hi[3]; uint8_t hsv; uint8_t wraps; uint8_t dlo[256], dhi[256]; } colour_box_t;
+void colour_prepare(colour_box_t *c);
+typedef struct {
+    int32_t x0, y0, x1, y1;
+    int32_t colour;
+    double r_px;
+    double area_lo, area_hi;
+    int32_t measure_colour;
+    float k[4];
+    int32_t status;
+    int32_t bx, by, bw, bh;
+    double u_px, v_px, area_px;
+    double patch_bgr[3];
+} window_patch_t;
+int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
+                       const colour_box_t *colours, int32_t ncolours, uint8_t *lut,
+                       window_patch_t *patches, int32_t n, uint8_t *masks, int32_t mask_cap);
+int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t y0, int32_t sw, int32_t sh,
+                        int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
+                        uint8_t *masks);
+void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n);
+"""
+WINDOW_SOURCES = [HOST_NATIVE / "window.c"]
+
 # no fused multiply-add: the plant step must round exactly like the Python one
 CFLAGS = ["-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall"]
 
@@ -78,7 +105,8 @@ def build(verbose: bool = False) -> list[Path]:
         _compile("sim.native._sim_native", SIM_CDEF, '#include "plant_step.h"\n#include "fwsim.h"\n',
                  [SIM_NATIVE / "plant_step.c", SIM_NATIVE / "fwsim.c", fw[0] / "fwcore.c", fw[1] / "protocol.c"],
                  [SIM_NATIVE, *fw], SIM_NATIVE, verbose),
-        _compile("host.native._host_native", HOST_CDEF, '#include "rowfmt.h"\n', [HOST_NATIVE / "rowfmt.c"],
+        _compile("host.native._host_native", HOST_CDEF + WINDOW_CDEF, '#include "rowfmt.h"\n#include "window.h"\n',
+                 [HOST_NATIVE / "rowfmt.c", *WINDOW_SOURCES],
                  [HOST_NATIVE], HOST_NATIVE, verbose),
     ]
 

@@ -1,0 +1,366 @@
+/* window.c -- the colour tracker's per-frame pixel work in one call (host/vision/tracker.py).
+ *
+ * In the loop the tracker runs cold (between frames the renderer, the estimator and the
+ * controller evict its code and data), where each small OpenCV call from Python costs 5-15 us
+ * however few pixels it touches. This file does what those calls do on a tracking window --
+ * BGR -> HSV, the colour box, the blob's bounding box, the soft centroid's colour means,
+ * projection and moments -- in one pass per patch, and the acquisition's nearest-neighbour
+ * subsample + HSV + colour boxes in one pass over the frame.
+ *
+ * It computes exactly what the OpenCV calls of the Python path compute (that path stays, as the
+ * reference and the fallback when this is not built):
+ *  - HSV as OpenCV's 8-bit RGB2HSV_b (color_hsv.simd.hpp): integer arithmetic with two division
+ *    tables rounded by cvRound; tests/vision/test_vision_native.py compares all 2^24 colours;
+ *  - cv2.mean(img, mask) = the integer sum times (1.0 / count);
+ *  - cv2.transform with a 1x4 float matrix on 8UC3 = saturate_cast<uchar>(m0*b + m1*g + m2*r + m3)
+ *    in float (cvRound: round half to even), left to right, no FMA (-ffp-contract=off);
+ *  - cv2.moments of an 8-bit image = exact integer sums;
+ *  - cv2.resize(INTER_NEAREST): source index min(floor(i * (1 / (dst / src))), src - 1).
+ * The support ellipse of the soft centroid is analytic here and in Python alike.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include "window.h"
+
+#define HSV_SHIFT 12
+#define WIN_PI 3.141592653589793 /* math.pi, the same double */
+
+static int sdiv_table[256], hdiv_table180[256];
+
+/* As OpenCV's TablesSingleton: saturate_cast<int>(double) is cvRound (round half to even). */
+__attribute__((constructor)) static void window_init_tables(void)
+{
+    int i;
+    sdiv_table[0] = hdiv_table180[0] = 0;
+    for (i = 1; i < 256; i++) {
+        sdiv_table[i] = (int)lrint((255 << HSV_SHIFT) / (1. * i));
+        hdiv_table180[i] = (int)lrint((180 << HSV_SHIFT) / (6. * i));
+    }
+}
+
+static inline void bgr2hsv(int b, int g, int r, int *ph, int *ps, int *pv)
+{
+    int v = b, vmin = b, diff, vr, vg, h, s;
+    if (g > v) v = g;
+    if (r > v) v = r;
+    if (g < vmin) vmin = g;
+    if (r < vmin) vmin = r;
+    diff = v - vmin;
+    vr = v == r ? -1 : 0;
+    vg = v == g ? -1 : 0;
+    s = (diff * sdiv_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT;
+    h = (vr & (g - b)) + (~vr & ((vg & (b - r + 2 * diff)) + ((~vg) & (r - g + 4 * diff))));
+    h = (h * hdiv_table180[diff] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT;
+    h += h < 0 ? 180 : 0;
+    *ph = h < 0 ? 0 : (h > 255 ? 255 : h);
+    *ps = s;
+    *pv = v;
+}
+
+void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n)
+{
+    int64_t i;
+    for (i = 0; i < n; i++) {
+        int h, s, v;
+        bgr2hsv(bgr[3 * i], bgr[3 * i + 1], bgr[3 * i + 2], &h, &s, &v);
+        hsv[3 * i] = (uint8_t)h;
+        hsv[3 * i + 1] = (uint8_t)s;
+        hsv[3 * i + 2] = (uint8_t)v;
+    }
+}
+
+void colour_prepare(colour_box_t *c)
+{
+    int v, d;
+    for (v = 0; v < 256; v++) {
+        int lo = -1, hi = -1;
+        if (v >= c->lo[2] && v <= c->hi[2]) {
+            for (d = 0; d <= v; d++) { /* S grows with max - min at a given V: one interval */
+                int s = (d * sdiv_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT;
+                if (s >= c->lo[1] && s <= c->hi[1]) {
+                    if (lo < 0) lo = d;
+                    hi = d;
+                }
+            }
+        }
+        if (lo < 0) /* none: an empty range (dlo > dhi) */
+            c->dlo[v] = 1, c->dhi[v] = 0;
+        else
+            c->dlo[v] = (uint8_t)lo, c->dhi[v] = (uint8_t)hi;
+    }
+}
+
+/* S and V inside the box: max - min within [dlo, dhi] of this V (one unsigned compare). */
+static inline int sv_inside(int v, int diff, const colour_box_t *c)
+{
+    return (unsigned)(diff - c->dlo[v]) <= (unsigned)(c->dhi[v] - c->dlo[v]) && c->dlo[v] <= c->dhi[v];
+}
+
+/* OpenCV's hue of a pixel whose max is v and max - min is diff. */
+static inline int hue(int b, int g, int r, int v, int diff)
+{
+    int vr = v == r ? -1 : 0, vg = v == g ? -1 : 0, h;
+    h = (vr & (g - b)) + (~vr & ((vg & (b - r + 2 * diff)) + ((~vg) & (r - g + 4 * diff))));
+    h = (h * hdiv_table180[diff] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT;
+    return h + (h < 0 ? 180 : 0);
+}
+
+static inline int hue_inside(int h, const colour_box_t *c)
+{
+    if (c->wraps)
+        return (h >= c->lo[0] && h <= 179) || h <= c->hi[0];
+    return h >= c->lo[0] && h <= c->hi[0];
+}
+
+/* inRange of one pixel (colour_mask() in tracker.py: a wrapping hue is [lo, 179] or [0, hi]). */
+static inline int inside(const uint8_t *p, const colour_box_t *c)
+{
+    int b = p[0], g = p[1], r = p[2], v, vmin;
+    if (!c->hsv)
+        return b >= c->lo[0] && b <= c->hi[0] && g >= c->lo[1] && g <= c->hi[1] && r >= c->lo[2] && r <= c->hi[2];
+    v = b > g ? b : g;
+    v = v > r ? v : r;
+    vmin = b < g ? b : g;
+    vmin = vmin < r ? vmin : r;
+    if (!sv_inside(v, v - vmin, c))
+        return 0;
+    return hue_inside(hue(b, g, r, v, v - vmin), c);
+}
+
+#define MAX_CROP 512 /* crop side; larger blobs are left to Python (WIN_ERROR) */
+
+/* Squares of the support ellipse's normalised offsets, per column and per row: a pixel is
+ * inside when dy2[y] + dx2[x] <= 1 (the same doubles as tracker.py's _support_masks). */
+static void support_axis(double *out, int n, double c, double a)
+{
+    int i;
+    for (i = 0; i < n; i++) {
+        double d = ((double)i - c) / a;
+        out[i] = d * d;
+    }
+}
+
+static inline uint8_t saturate_u8(float v)
+{
+    long iv = lrintf(v);
+    return (uint8_t)(iv < 0 ? 0 : (iv > 255 ? 255 : iv));
+}
+
+/* The blob's box + a 4 px ring (clipped to the patch box): colours, projection, moments. */
+static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t *p, const uint8_t *mask, int mw,
+                             int mh)
+{
+    int cx0 = p->bx - 4 < 0 ? 0 : p->bx - 4, cy0 = p->by - 4 < 0 ? 0 : p->by - 4;
+    int cx1 = p->bx + p->bw + 4 > mw ? mw : p->bx + p->bw + 4, cy1 = p->by + p->bh + 4 > mh ? mh : p->by + p->bh + 4;
+    int cw = cx1 - cx0, ch = cy1 - cy0, x, y;
+    double dx2[MAX_CROP], dy2[MAX_CROP];
+    int64_t m00 = 0, m10 = 0, m01 = 0;
+    float k0, k1, k2, k3;
+    if (cw > MAX_CROP || ch > MAX_CROP) {
+        p->status = WIN_ERROR;
+        return;
+    }
+    /* the support ellipse: the blob's box grown by 2 px on each side */
+    support_axis(dx2, cw, (p->bx - cx0) + (p->bw - 1) * 0.5, (p->bw + 4.0) * 0.5);
+    support_axis(dy2, ch, (p->by - cy0) + (p->bh - 1) * 0.5, (p->bh + 4.0) * 0.5);
+    if (p->measure_colour) {
+        int64_t ring_sum[3] = {0, 0, 0}, blob_sum[3] = {0, 0, 0}, ring_n = 0, blob_n = 0;
+        double bm[3], pm[3], d0, d1, d2, dd, s;
+        for (y = 0; y < ch; y++) {
+            const uint8_t *px = img + (int64_t)(p->y0 + cy0 + y) * stride + 3 * (int64_t)(p->x0 + cx0);
+            const uint8_t *mrow = mask + (int64_t)(cy0 + y) * mw + cx0;
+            for (x = 0; x < cw; x++, px += 3) {
+                if (dy2[y] + dx2[x] > 1.0) {
+                    ring_sum[0] += px[0], ring_sum[1] += px[1], ring_sum[2] += px[2], ring_n++;
+                }
+                if (mrow[x]) {
+                    blob_sum[0] += px[0], blob_sum[1] += px[1], blob_sum[2] += px[2], blob_n++;
+                }
+            }
+        }
+        for (x = 0; x < 3; x++) { /* cv2.mean: the sum times (1 / count) */
+            bm[x] = ring_n ? (double)ring_sum[x] * (1. / (double)ring_n) : 0.0;
+            pm[x] = blob_n ? (double)blob_sum[x] * (1. / (double)blob_n) : 0.0;
+        }
+        d0 = pm[0] - bm[0], d1 = pm[1] - bm[1], d2 = pm[2] - bm[2];
+        dd = d0 * d0 + d1 * d1 + d2 * d2;
+        if (dd < 100.0 || (bm[0] == 0.0 && bm[1] == 0.0 && bm[2] == 0.0)) {
+            p->status = WIN_NO_CONTRAST;
+            return;
+        }
+        /* 255 * (I - background) . d / |d|^2: the 8-bit result saturates to the fraction's [0, 1] */
+        s = 255.0 / dd;
+        p->k[0] = (float)(d0 * s), p->k[1] = (float)(d1 * s), p->k[2] = (float)(d2 * s);
+        p->k[3] = (float)(-(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s);
+        p->patch_bgr[0] = pm[0], p->patch_bgr[1] = pm[1], p->patch_bgr[2] = pm[2];
+    }
+    k0 = p->k[0], k1 = p->k[1], k2 = p->k[2], k3 = p->k[3];
+    for (y = 0; y < ch; y++) {
+        const uint8_t *px = img + (int64_t)(p->y0 + cy0 + y) * stride + 3 * (int64_t)(p->x0 + cx0);
+        int64_t row_sum = 0, row_x = 0;
+        for (x = 0; x < cw; x++, px += 3) {
+            int f;
+            if (dy2[y] + dx2[x] > 1.0)
+                continue;
+            f = saturate_u8(k0 * (float)px[0] + k1 * (float)px[1] + k2 * (float)px[2] + k3);
+            row_sum += f;
+            row_x += (int64_t)x * f;
+        }
+        m00 += row_sum;
+        m10 += row_x;
+        m01 += (int64_t)y * row_sum;
+    }
+    if (m00 <= 0) {
+        p->status = WIN_NO_WEIGHT;
+        return;
+    }
+    p->u_px = (double)(p->x0 + cx0) + (double)m10 / (double)m00;
+    p->v_px = (double)(p->y0 + cy0) + (double)m01 / (double)m00;
+    p->area_px = (double)m00 / 255.0;
+    p->status = WIN_MEASURED;
+}
+
+/* The colour look-up of one tracker: per 8x8x8 cell of BGR space (index b>>3, g>>3, r>>3) and
+ * colour box i, two bits at 2i: 0 not classified yet, 1 no colour of the cell inside, 2 all of
+ * them inside, 3 some (the exact test decides per pixel). Cells are classified on first sight by
+ * testing all 512 of their colours, so the answer is exact and most pixels (the floor, far from
+ * every box) cost one look-up instead of an HSV conversion. */
+#define LUT_OUT 1
+#define LUT_IN 2
+#define LUT_MIXED 3
+#define LUT_MAX_COLOURS 4
+
+static inline int cell_of(int b, int g, int r)
+{
+    return (b >> 3) << 10 | (g >> 3) << 5 | (r >> 3);
+}
+
+static uint8_t classify_cell(int cell, const colour_box_t *colours, int n)
+{
+    int b0 = (cell >> 10) << 3, g0 = ((cell >> 5) & 31) << 3, r0 = (cell & 31) << 3;
+    int count[LUT_MAX_COLOURS] = {0, 0, 0, 0}, i, b, g, r;
+    uint8_t px[3], code = 0;
+    for (b = b0; b < b0 + 8; b++)
+        for (g = g0; g < g0 + 8; g++)
+            for (r = r0; r < r0 + 8; r++) {
+                px[0] = (uint8_t)b, px[1] = (uint8_t)g, px[2] = (uint8_t)r;
+                for (i = 0; i < n; i++)
+                    count[i] += inside(px, &colours[i]);
+            }
+    for (i = 0; i < n; i++)
+        code |= (uint8_t)((count[i] == 0 ? LUT_OUT : count[i] == 512 ? LUT_IN : LUT_MIXED) << (2 * i));
+    return code;
+}
+
+static inline uint8_t cell_code(const uint8_t *px, const colour_box_t *colours, int n, uint8_t *lut)
+{
+    int cell = cell_of(px[0], px[1], px[2]);
+    uint8_t code = lut[cell];
+    if (!code)
+        code = lut[cell] = classify_cell(cell, colours, n);
+    return code;
+}
+
+/* Whether a pixel is inside colour box i, through the look-up. */
+static inline int lut_inside(const uint8_t *px, const colour_box_t *colours, int n, int i, uint8_t *lut)
+{
+    int state = (cell_code(px, colours, n, lut) >> (2 * i)) & 3;
+    return state == LUT_IN || (state == LUT_MIXED && inside(px, &colours[i]));
+}
+
+int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
+                       const colour_box_t *colours, int32_t ncolours, uint8_t *lut,
+                       window_patch_t *patches, int32_t n, uint8_t *masks, int32_t mask_cap)
+{
+    int32_t i, measured = 0;
+    for (i = 0; i < n; i++) {
+        window_patch_t *p = &patches[i];
+        uint8_t *mask = masks + (int64_t)i * mask_cap;
+        int w = p->x1 - p->x0, h = p->y1 - p->y0, x, y, ci = p->colour;
+        int xmin = w, xmax = -1, ymin = h, ymax = -1;
+        if (p->x0 < 0 || p->y0 < 0 || p->x1 > width || p->y1 > height || w <= 0 || h <= 0 || w * h > mask_cap ||
+            ci < 0 || ci >= ncolours || ncolours > LUT_MAX_COLOURS) {
+            p->status = WIN_ERROR;
+            continue;
+        }
+        for (y = 0; y < h; y++) {
+            const uint8_t *row = img + (int64_t)(p->y0 + y) * stride + 3 * (int64_t)p->x0;
+            uint8_t *mrow = mask + (int64_t)y * w;
+            int row_min = w, row_max = -1;
+            for (x = 0; x < w; x++) {
+                int in = lut_inside(row + 3 * x, colours, ncolours, ci, lut);
+                mrow[x] = in ? 255 : 0;
+                if (in) {
+                    if (row_min == w) row_min = x;
+                    row_max = x;
+                }
+            }
+            if (row_max >= 0) {
+                if (row_min < xmin) xmin = row_min;
+                if (row_max > xmax) xmax = row_max;
+                if (ymin == h) ymin = y;
+                ymax = y;
+            }
+        }
+        if (xmax < 0) {
+            p->status = WIN_EMPTY;
+            continue;
+        }
+        p->bx = xmin, p->by = ymin, p->bw = xmax - xmin + 1, p->bh = ymax - ymin + 1;
+        {
+            /* the common case (as _measure_patch): one disc-sized blob in the box */
+            double r = p->r_px, box_area = 0.785 * p->bw * p->bh, size = WIN_PI * r * r;
+            int big = p->bw > p->bh ? p->bw : p->bh;
+            if (!(r > 0 && p->area_lo <= box_area / size && box_area / size <= p->area_hi && big <= 2.0 * r + 4.0)) {
+                p->status = WIN_GENERAL;
+                continue;
+            }
+        }
+        soft_observation(img, stride, p, mask, w, h);
+        measured += p->status == WIN_MEASURED;
+    }
+    return measured;
+}
+
+int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t y0, int32_t sw, int32_t sh,
+                        int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
+                        uint8_t *masks)
+{
+    /* as OpenCV's resizeNN: fx = dst / src, source index = min(cvFloor(i * (1 / fx)), src - 1) */
+    double ifx = 1. / ((double)dw / sw), ify = 1. / ((double)dh / sh);
+    int64_t plane = (int64_t)dw * dh, count = 0;
+    int32_t x, y, i, xofs[4096];
+    uint8_t all_out = 0;
+    if (dw > 4096 || n > LUT_MAX_COLOURS || n < 1)
+        return -1;
+    for (i = 0; i < n; i++)
+        all_out |= (uint8_t)(LUT_OUT << (2 * i));
+    for (x = 0; x < dw; x++) {
+        int sx = (int)floor(x * ifx);
+        xofs[x] = 3 * (x0 + (sx < sw - 1 ? sx : sw - 1));
+    }
+    for (y = 0; y < dh; y++) {
+        int sy = (int)floor(y * ify);
+        const uint8_t *row = img + (int64_t)(y0 + (sy < sh - 1 ? sy : sh - 1)) * stride;
+        uint8_t *mrow = masks + (int64_t)y * dw;
+        for (x = 0; x < dw; x++) {
+            const uint8_t *px = row + xofs[x];
+            uint8_t code = cell_code(px, colours, n, lut);
+            int any = 0;
+            if (code == all_out) {
+                for (i = 0; i < n; i++)
+                    mrow[i * plane + x] = 0;
+                continue;
+            }
+            for (i = 0; i < n; i++) {
+                int state = (code >> (2 * i)) & 3;
+                int in = state == LUT_IN || (state == LUT_MIXED && inside(px, &colours[i]));
+                mrow[i * plane + x] = in ? 255 : 0;
+                any |= in;
+            }
+            count += any;
+        }
+    }
+    return count;
+}

@@ -1,0 +1,93 @@
+"""The tracker's compiled pixel work (host/native/window.c), or None when it is not built.
+
+:func:`load_window` returns a :class:`NativeWindow` per tracker (its own buffers), or None:
+``HOST_NATIVE=0`` (every compiled helper off) or ``HOST_NATIVE_VISION=0`` (this one only), or
+the extension not built (``make setup`` builds it; one warning per process). The tracker then
+makes the same measurements with OpenCV calls from Python (the reference path):
+tests/vision/test_vision_native.py holds the two to the same results.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from host.native import DISABLE_ENV, load_compiled
+from host.vision.marker import HsvBounds
+
+VISION_DISABLE_ENV = "HOST_NATIVE_VISION"  # HOST_NATIVE_VISION=0: the tracker's OpenCV path only
+
+# window_patch_t.status (window.h)
+WIN_ERROR, WIN_EMPTY, WIN_MEASURED, WIN_GENERAL, WIN_NO_CONTRAST, WIN_NO_WEIGHT = -1, 0, 1, 2, 3, 4
+
+
+class NativeWindow:
+    """One tracker's buffers for the compiled window measurement and acquisition masks."""
+
+    def __init__(self, mod: Any, bounds: list[HsvBounds]) -> None:
+        self.ffi, self.lib = mod.ffi, mod.lib
+        self.n = len(bounds)
+        self.patches = self.ffi.new("window_patch_t[]", self.n)
+        self.colours = self.ffi.new("colour_box_t[]", self.n)
+        for i, b in enumerate(bounds):
+            c = self.colours[i]
+            c.lo, c.hi = list(b.low), list(b.high)
+            c.hsv, c.wraps = int(b.space == "hsv"), int(b.wraps)
+            self.lib.colour_prepare(self.ffi.addressof(c))
+            self.patches[i].colour = i
+        # which 8x8x8 cells of BGR space are inside which box, filled in as colours are seen
+        self.lut = self.ffi.new("uint8_t[]", 32768)
+        self.mask_cap = 0
+        self.masks = np.zeros(0, np.uint8)
+        self._masks_c: Any = None
+        self._ensure(64 * 64)
+        self.small: np.ndarray | None = None  # acquisition masks (n, h, w)
+        self._small_c: Any = None
+
+    def _ensure(self, cap: int) -> None:
+        if cap > self.mask_cap:
+            self.mask_cap = max(cap, 2 * self.mask_cap)
+            self.masks = np.zeros(self.n * self.mask_cap, np.uint8)
+            self._masks_c = self.ffi.from_buffer("uint8_t[]", self.masks)
+
+    def frame(self, image: np.ndarray, ox: int, oy: int) -> tuple[Any, Any] | None:
+        """(buffer, pointer to pixel (ox, oy)) of a C-contiguous BGR frame, or None (another layout).
+
+        The pointer is valid while the buffer object is referenced."""
+        if not image.flags.c_contiguous:
+            return None
+        buf = self.ffi.from_buffer("uint8_t[]", image)
+        return buf, buf + (oy * image.strides[0] + 3 * ox)
+
+    def measure(self, ptr: Any, width: int, height: int, stride: int, count: int, cap: int) -> None:
+        """Measure ``patches[:count]`` (filled in by the caller) in the frame at ``ptr``."""
+        self._ensure(cap)
+        self.lib.window_measure(ptr, width, height, stride, self.colours, self.n, self.lut, self.patches, count,
+                                self._masks_c, self.mask_cap)
+
+    def mask(self, i: int, w: int, h: int) -> np.ndarray:
+        """Patch ``i``'s mask from the last :meth:`measure` (a view: valid until the next call)."""
+        return self.masks[i * self.mask_cap : i * self.mask_cap + w * h].reshape(h, w)
+
+    def subsample_masks(self, ptr: Any, stride: int, sw: int, sh: int, dw: int, dh: int) -> np.ndarray | None:
+        """Nearest-neighbour subsample of the sw x sh region at ``ptr`` to dw x dh, one colour mask
+        per bound (as cv2.resize + cvtColor + inRange), or None when the C side declines."""
+        if self.small is None or self.small.shape != (self.n, dh, dw):
+            self.small = np.zeros((self.n, dh, dw), np.uint8)
+            self._small_c = self.ffi.from_buffer("uint8_t[]", self.small)
+        if self.lib.subsample_masks(ptr, stride, 0, 0, sw, sh, dw, dh, self.colours, self.n, self.lut,
+                                    self._small_c) < 0:
+            return None
+        return self.small
+
+
+def load_window(bounds: list[HsvBounds]) -> NativeWindow | None:
+    """A :class:`NativeWindow` for these colour bounds, or None (see the module docstring)."""
+    if os.environ.get(VISION_DISABLE_ENV, "1") == "0":
+        return None
+    mod = load_compiled("host.native._host_native", DISABLE_ENV, "the tracker measures with OpenCV calls")
+    if mod is None or not hasattr(mod.lib, "window_measure") or not 1 <= len(bounds) <= 4:
+        return None
+    return NativeWindow(mod, bounds)
