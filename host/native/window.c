@@ -269,19 +269,216 @@ static inline int lut_inside(const uint8_t *px, const colour_box_t *colours, int
     return state == LUT_IN || (state == LUT_MIXED && inside(px, &colours[i]));
 }
 
-int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                       const colour_box_t *colours, int32_t ncolours, uint8_t *lut,
-                       window_patch_t *patches, int32_t n, uint8_t *masks, int32_t mask_cap)
+/* _ramp_confidence(): 1 inside [g0, g1], falling linearly to 0 at l0 and l1. */
+static double ramp(double x, double g0, double g1, double l0, double l1)
 {
-    int32_t i, measured = 0;
+    double q;
+    if (g0 <= x && x <= g1)
+        return 1.0;
+    if (x < g0)
+        q = (x - l0) / (g0 - l0);
+    else
+        q = (l1 - x) / (l1 - g1);
+    return q < 0.0 ? 0.0 : (q > 1.0 ? 1.0 : q);
+}
+
+/* _shape_quality(): a disc is round and fills pi/4 of its box. */
+static double shape_quality(int w, int h, double count)
+{
+    double q, q2, fill;
+    if (w <= 0 || h <= 0)
+        return 0.0;
+    q = ramp((double)(w < h ? w : h) / (double)(w > h ? w : h), 0.6, 1.0, 0.3, 1.0);
+    if (w * h >= 16) {
+        fill = count / (double)(w * h);
+        q2 = ramp(fill < 1.0 ? fill : 1.0, 0.6, 1.0, 0.4, 1.0);
+        q = q2 < q ? q2 : q;
+    }
+    return q;
+}
+
+/* _patch_box(): a patch's own box inside the window, in window pixels; 0 when too small. */
+static int patch_box(const int *win, const window_patch_t *p, double margin_px, int *box)
+{
+    double hb = (p->r_px > 0 ? p->r_px : 8.0) + margin_px + 4.0;
+    int a = (int)(p->pred_u_px - hb) - win[0], b = (int)(p->pred_v_px - hb) - win[1];
+    int c = (int)(p->pred_u_px + hb) + 2 - win[0], d = (int)(p->pred_v_px + hb) + 2 - win[1];
+    box[0] = a > 0 ? a : 0;
+    box[1] = b > 0 ? b : 0;
+    box[2] = c < win[2] - win[0] ? c : win[2] - win[0];
+    box[3] = d < win[3] - win[1] ? d : win[3] - win[1];
+    return box[2] - box[0] >= 3 && box[3] - box[1] >= 3;
+}
+
+#define MIN_SIMD_WIDTH_PX 64 /* tracker.py's _MIN_SIMD_WIDTH_PX: the window layout is the same */
+
+/* ScaleMap.m_per_px() at (u, v) in search-region pixels; 0 when unknown. */
+static double m_per_px(const track_ctx_t *ctx, double u, double v)
+{
+    int i, j;
+    if (!ctx->grid)
+        return 0.0;
+    i = (int)((v + ctx->oy_px) / ctx->grid_step_px + 0.5);
+    j = (int)((u + ctx->ox_px) / ctx->grid_step_px + 0.5);
+    i = i > 0 ? i : 0;
+    j = j > 0 ? j : 0;
+    i = i < ctx->grid_rows - 1 ? i : ctx->grid_rows - 1;
+    j = j < ctx->grid_cols - 1 ? j : ctx->grid_cols - 1;
+    return ctx->grid[i * ctx->grid_cols + j];
+}
+
+/* _colour_match(): chroma (channel shares) and brightness against the learned colour. */
+static double colour_match(const double *bgr, const double *learned, const track_ctx_t *ctx)
+{
+    double s = bgr[0] + bgr[1] + bgr[2], sl = learned[0] + learned[1] + learned[2], chroma, c, q, b, lim;
+    if (s <= 1.0 || sl <= 1.0)
+        return 0.0;
+    chroma = fabs(bgr[0] / s - learned[0] / sl);
+    c = fabs(bgr[1] / s - learned[1] / sl);
+    chroma = c > chroma ? c : chroma;
+    c = fabs(bgr[2] / s - learned[2] / sl);
+    chroma = c > chroma ? c : chroma;
+    lim = ctx->chroma_limit;
+    if (chroma <= 0.5 * lim) {
+        q = 1.0;
+    } else {
+        q = 1.0 - (chroma - 0.5 * lim) / (0.5 * lim);
+        q = 0.0 > q ? 0.0 : q;
+    }
+    b = s / sl;
+    if (!(ctx->brightness_lo <= b && b <= ctx->brightness_hi))
+        return 0.0;
+    return q;
+}
+
+/* _model_match(): how well a measured patch matches what was learned of it (1: nothing learned). */
+static double model_match(const track_ctx_t *ctx, int i, const window_patch_t *p)
+{
+    double ratio, lo = ctx->learned_area_lo, hi = ctx->learned_area_hi, q;
+    if (!ctx->models_known || !ctx->has_model[i])
+        return 1.0;
+    if (ctx->model_area_ratio[i] > 0)
+        ratio = (p->exp_area_px > 0 ? p->area_px / p->exp_area_px : p->area_px) / ctx->model_area_ratio[i];
+    else
+        ratio = 1.0;
+    q = ramp(ratio, lo + 0.5 * (1 - lo), 1 + 0.5 * (hi - 1), lo, hi);
+    if (p->measure_colour && q > 0.0) {
+        double c = colour_match(p->patch_bgr, ctx->model_bgr[i], ctx);
+        q = c < q ? c : q;
+    }
+    return q;
+}
+
+/* _result(): confidence from the patches', the spacing and the jump from the prediction. */
+static void result(track_ctx_t *ctx, const window_patch_t *patches, int first, int count, int code)
+{
+    const window_patch_t *a = &patches[first];
+    double conf = 1.0, pu, pv;
+    int i;
+    for (i = first; i < first + count; i++)
+        conf = patches[i].confidence < conf ? patches[i].confidence : conf;
+    if (count == 2) {
+        const window_patch_t *b = &patches[1];
+        double mpp, sp_exp = 0.0;
+        ctx->centre_u_px = 0.5 * (a->u_px + b->u_px);
+        ctx->centre_v_px = 0.5 * (a->v_px + b->v_px);
+        mpp = ctx->two ? m_per_px(ctx, ctx->centre_u_px, ctx->centre_v_px) : 0.0;
+        if (mpp > 0)
+            sp_exp = ctx->spacing_m / mpp;
+        if (!(sp_exp != 0.0))
+            sp_exp = ctx->spacing_px;
+        if (sp_exp != 0.0) {
+            double t = ctx->spacing_tolerance, lim = ctx->spacing_limit;
+            double r = ramp(hypot(a->u_px - b->u_px, a->v_px - b->v_px) / sp_exp, 1 - t, 1 + t, 1 - lim, 1 + lim);
+            conf = r < conf ? r : conf;
+        }
+        pu = (patches[0].pred_u_px + patches[1].pred_u_px) / 2;
+        pv = (patches[0].pred_v_px + patches[1].pred_v_px) / 2;
+    } else {
+        ctx->centre_u_px = a->u_px;
+        ctx->centre_v_px = a->v_px;
+        pu = a->pred_u_px / 1;
+        pv = a->pred_v_px / 1;
+    }
+    if (hypot(ctx->centre_u_px - pu, ctx->centre_v_px - pv) > ctx->max_jump_px)
+        conf = ctx->tentative_confidence < conf ? ctx->tentative_confidence : conf;
+    ctx->confidence = conf;
+    ctx->result = code;
+}
+
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
+                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
+                     window_patch_t *patches, int32_t n, double margin_px, int32_t *win, uint8_t *masks,
+                     int32_t mask_cap)
+{
+    int32_t i, measured = 0, python = 0;
+    double rmax, half, ulo, uhi, vlo, vhi;
+    int x0, y0, x1, y1;
+    ctx->result = RES_NONE;
+    /* beyond int (or NaN), Python's int() raises: leave those to Python */
+    if (n < 1 || n > 2 || (n == 2 && !ctx->two) || ncolours > LUT_MAX_COLOURS || !(fabs(margin_px) <= 1e8))
+        return -2;
+    for (i = 0; i < n; i++)
+        if (!(fabs(patches[i].pred_u_px) <= 1e8) || !(fabs(patches[i].pred_v_px) <= 1e8) || patches[i].colour < 0 ||
+            patches[i].colour >= ncolours)
+            return -2;
+    /* sizes from the scale map; without one, from the learned area (nothing is "expected") */
+    rmax = 0.0;
+    for (i = 0; i < n; i++) {
+        window_patch_t *p = &patches[i];
+        double mpp = m_per_px(ctx, p->pred_u_px, p->pred_v_px);
+        p->r_px = mpp > 0 && ctx->radius_m[i] > 0 ? ctx->radius_m[i] / mpp : 0.0;
+        p->exp_area_px = p->r_px > 0 ? WIN_PI * p->r_px * p->r_px : 0.0;
+        rmax = i == 0 || p->r_px > rmax ? p->r_px : rmax;
+    }
+    if (rmax <= 0 && ctx->models_known)
+        for (i = 0; i < n; i++)
+            patches[i].r_px = ctx->has_model[i] && ctx->model_area_ratio[i] > 0
+                                  ? sqrt(ctx->model_area_ratio[i] / WIN_PI) : 0.0;
+    for (i = 0; i < n; i++)
+        if (!(fabs(patches[i].r_px) <= 1e8))
+            return -2;
+    /* the window around both predictions (as _measure_window) */
+    rmax = patches[0].r_px;
+    ulo = uhi = patches[0].pred_u_px;
+    vlo = vhi = patches[0].pred_v_px;
+    if (n == 2) {
+        if (patches[1].r_px > rmax) rmax = patches[1].r_px;
+        if (patches[1].pred_u_px < ulo) ulo = patches[1].pred_u_px;
+        if (patches[1].pred_u_px > uhi) uhi = patches[1].pred_u_px;
+        if (patches[1].pred_v_px < vlo) vlo = patches[1].pred_v_px;
+        if (patches[1].pred_v_px > vhi) vhi = patches[1].pred_v_px;
+    }
+    half = rmax > 0 ? rmax + margin_px + 4.0 : 12.0 + margin_px;
+    x0 = (int)(ulo - half), y0 = (int)(vlo - half);
+    x1 = (int)(uhi + half) + 2, y1 = (int)(vhi + half) + 2;
+    x0 = x0 > 0 ? x0 : 0, y0 = y0 > 0 ? y0 : 0;
+    x1 = x1 < width ? x1 : width, y1 = y1 < height ? y1 : height;
+    if (x1 - x0 < 3 || y1 - y0 < 3)
+        return -1;
+    if (x1 - x0 < MIN_SIMD_WIDTH_PX && width >= MIN_SIMD_WIDTH_PX) {
+        int nx = x0 - (MIN_SIMD_WIDTH_PX - (x1 - x0)) / 2;
+        nx = nx < width - MIN_SIMD_WIDTH_PX ? nx : width - MIN_SIMD_WIDTH_PX;
+        x0 = nx > 0 ? nx : 0;
+        x1 = x0 + MIN_SIMD_WIDTH_PX;
+    }
+    win[0] = x0, win[1] = y0, win[2] = x1, win[3] = y1;
     for (i = 0; i < n; i++) {
         window_patch_t *p = &patches[i];
         uint8_t *mask = masks + (int64_t)i * mask_cap;
-        int w = p->x1 - p->x0, h = p->y1 - p->y0, x, y, ci = p->colour;
-        int xmin = w, xmax = -1, ymin = h, ymax = -1;
-        if (p->x0 < 0 || p->y0 < 0 || p->x1 > width || p->y1 > height || w <= 0 || h <= 0 || w * h > mask_cap ||
-            ci < 0 || ci >= ncolours || ncolours > LUT_MAX_COLOURS) {
+        int box[4], w, h, x, y, ci = p->colour;
+        int xmin, xmax = -1, ymin, ymax = -1;
+        if (!patch_box(win, p, margin_px, box)) {
+            p->status = WIN_EMPTY; /* too small a box: nothing measured (as _patch_box's None) */
+            p->x0 = p->y0 = p->x1 = p->y1 = 0;
+            continue;
+        }
+        p->x0 = x0 + box[0], p->y0 = y0 + box[1], p->x1 = x0 + box[2], p->y1 = y0 + box[3];
+        w = p->x1 - p->x0, h = p->y1 - p->y0;
+        xmin = w, ymin = h;
+        if (w * h > mask_cap) {
             p->status = WIN_ERROR;
+            python = 1;
             continue;
         }
         for (y = 0; y < h; y++) {
@@ -309,16 +506,58 @@ int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_
         }
         p->bx = xmin, p->by = ymin, p->bw = xmax - xmin + 1, p->bh = ymax - ymin + 1;
         {
-            /* the common case (as _measure_patch): one disc-sized blob in the box */
+            /* the common case (as _patch_from_mask): one disc-sized blob in the box */
             double r = p->r_px, box_area = 0.785 * p->bw * p->bh, size = WIN_PI * r * r;
             int big = p->bw > p->bh ? p->bw : p->bh;
             if (!(r > 0 && p->area_lo <= box_area / size && box_area / size <= p->area_hi && big <= 2.0 * r + 4.0)) {
                 p->status = WIN_GENERAL;
+                python = 1;
                 continue;
             }
         }
         soft_observation(img, stride, p, mask, w, h);
-        measured += p->status == WIN_MEASURED;
+        if (p->status == WIN_ERROR)
+            python = 1;
+        if (p->status != WIN_MEASURED)
+            continue;
+        {
+            /* _observation() and the geometric part of _patch_confidence() */
+            int bx = p->x0 + p->bx, by = p->y0 + p->by;
+            double q = shape_quality(p->bw, p->bh, p->area_px), conf;
+            if (bx <= 0 || by <= 0 || bx + p->bw >= width || by + p->bh >= height)
+                q = 0.3 < q ? 0.3 : q; /* cut by the image border: the centroid is pulled inward */
+            p->quality = q;
+            conf = q;
+            if (p->exp_area_px > 0) {
+                double a = ramp(p->area_px / p->exp_area_px, p->area_lo, p->area_hi, p->limit_lo, p->limit_hi);
+                conf = a < conf ? a : conf;
+            }
+            {
+                double m = model_match(ctx, i, p);
+                conf = m < conf ? m : conf;
+            }
+            p->confidence = conf;
+        }
+        measured++;
+    }
+    if (python) {
+        ctx->result = RES_PYTHON;
+        return measured;
+    }
+    /* _measure_window's choice: both discs, one of them, or nothing */
+    if (n == 1) {
+        if (patches[0].status == WIN_MEASURED)
+            result(ctx, patches, 0, 1, RES_TWO);
+    } else {
+        int have0 = patches[0].status == WIN_MEASURED, have1 = patches[1].status == WIN_MEASURED;
+        int good0 = have0 && patches[0].confidence >= ctx->accept_confidence;
+        int good1 = have1 && patches[1].confidence >= ctx->accept_confidence;
+        if (good0 && good1)
+            result(ctx, patches, 0, 2, RES_TWO);
+        else if (good0 != good1)
+            result(ctx, patches, good0 ? 0 : 1, 1, good0 ? RES_FRONT : RES_REAR);
+        else if (have0 && have1)
+            result(ctx, patches, 0, 2, RES_TWO);
     }
     return measured;
 }

@@ -26,28 +26,73 @@ enum {
 };
 
 typedef struct {
-    /* in: the patch's box [x0, x1) x [y0, y1) in frame pixels, its colour, the common-case test */
-    int32_t x0, y0, x1, y1;
-    int32_t colour;          /* index into the colour boxes */
-    double r_px;             /* expected disc radius in pixels; <= 0: never the common case */
-    double area_lo, area_hi; /* (pi/4 * box) / (pi r^2) inside these: the common case */
-    int32_t measure_colour;  /* 1: measure patch and background colours (and k); 0: use k */
-    float k[4];              /* the soft-centroid projection (in/out) */
+    /* in, per frame */
+    double pred_u_px, pred_v_px; /* predicted centre (pixels of the image passed) */
+    double r_px;                 /* disc radius sizing the box (geometry or learned); <= 0: unknown */
+    double exp_area_px;          /* area the geometry expects; <= 0: none */
+    int32_t measure_colour;      /* 1: measure patch and background colours (and k); 0: use k */
+    float k[4];                  /* the soft-centroid projection (in/out) */
+    /* in, per tracker */
+    int32_t colour;              /* index into the colour boxes */
+    double area_lo, area_hi;     /* area / expected: full confidence inside (also the common-case test) */
+    double limit_lo, limit_hi;   /* ... zero confidence outside */
     /* out */
     int32_t status;
-    int32_t bx, by, bw, bh;  /* blob box in box pixels */
+    int32_t x0, y0, x1, y1;      /* the patch's box [x0, x1) x [y0, y1) */
+    int32_t bx, by, bw, bh;      /* blob box in box pixels */
     double u_px, v_px, area_px;
-    double patch_bgr[3];     /* mean blob colour, when measured */
+    double quality;              /* shape quality (round, filled, not cut by the border) */
+    double confidence;           /* min(quality, area against the expected area) */
+    double patch_bgr[3];         /* mean blob colour, when measured */
 } window_patch_t;
 
-/* Measures n patches of one BGR frame (rows of `stride` bytes) against ncolours (<= 4) colour
- * boxes through `lut` (32768 bytes, zeroed when the boxes change; see window.c); `masks` holds
- * n * mask_cap bytes, patch i's w x h mask (0/255, row-major) at i * mask_cap. Returns the number
- * of patches measured (status WIN_MEASURED). */
-int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                       const colour_box_t *colours, int32_t ncolours, uint8_t *lut,
-                       window_patch_t *patches, int32_t n, uint8_t *masks, int32_t mask_cap);
+/* What the tracker knows beyond the pixels: geometry, configuration (set once) and what was
+ * learned of the target (set when it changes). window_track() then does all of
+ * MarkerTracker._measure_window in one call: sizes from the scale map, the window, the patches,
+ * their confidences (shape, expected area, learned area and colour) and the result (spacing,
+ * jump from the prediction, one-disc choice). */
+typedef struct {
+    const double *grid;        /* metres per pixel on a coarse grid (ScaleMap), 0: unknown; NULL: no model */
+    int32_t grid_rows, grid_cols;
+    double grid_step_px;
+    double ox_px, oy_px;       /* the search region's origin in the frame (grid look-ups) */
+    double radius_m[2];
+    double spacing_m;
+    int32_t two;               /* a two-disc marker */
+    double accept_confidence, tentative_confidence, max_jump_px;
+    double spacing_tolerance, spacing_limit; /* the limit for the geometry's or the learned spacing */
+    double learned_area_lo, learned_area_hi, chroma_limit, brightness_lo, brightness_hi;
+    /* what was learned (MarkerTracker._sync_native) */
+    int32_t models_known;      /* track.models is not None */
+    int32_t has_model[2];
+    double model_area_ratio[2];
+    double model_bgr[2][3];
+    double spacing_px;         /* learned disc spacing; 0: none */
+    /* out */
+    int32_t result;            /* RES_* */
+    double confidence;
+    double centre_u_px, centre_v_px;
+} track_ctx_t;
 
+enum {
+    RES_NONE = 0,   /* nothing found (None) */
+    RES_TWO = 1,    /* both discs (or the single-colour target: patch 0) */
+    RES_FRONT = 2,  /* one disc: the front (patch 0) */
+    RES_REAR = 3,   /* one disc: the rear (patch 1) */
+    RES_PYTHON = 4  /* a patch needs Python (status WIN_GENERAL / WIN_ERROR): confidences of the others are set */
+};
+
+/* The tracking window of n (1 or 2) patches of one BGR frame (rows of `stride` bytes) around their
+ * predictions, grown by margin_px, as MarkerTracker._measure_window lays it out (window[4] out:
+ * x0, y0, x1, y1), each patch in its own box against ncolours (<= 4) colour boxes through `lut`
+ * (32768 bytes, zeroed when the boxes change; see window.c); `masks` holds n * mask_cap bytes,
+ * patch i's mask (0/255, row-major, box-sized) at i * mask_cap. Returns the number of patches
+ * measured (status WIN_MEASURED), -1 when the window is too small (no measurement), -2 when the
+ * call cannot do it (the caller measures with OpenCV). The result is in ctx. */
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
+                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
+                     window_patch_t *patches, int32_t n, double margin_px, int32_t *window, uint8_t *masks,
+                     int32_t mask_cap);
 /* cv2.resize(INTER_NEAREST) of the region [x0, x0+sw) x [y0, y0+sh) to dw x dh, then per colour box
  * (n <= 4, same lut) the inRange mask (0/255) at masks + i * dw * dh. Returns the pixels inside any
  * box, -1 when the sizes are beyond this function. */

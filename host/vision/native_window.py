@@ -19,8 +19,9 @@ from host.vision.marker import HsvBounds
 
 VISION_DISABLE_ENV = "HOST_NATIVE_VISION"  # HOST_NATIVE_VISION=0: the tracker's OpenCV path only
 
-# window_patch_t.status (window.h)
+# window_patch_t.status and track_ctx_t.result (window.h)
 WIN_ERROR, WIN_EMPTY, WIN_MEASURED, WIN_GENERAL, WIN_NO_CONTRAST, WIN_NO_WEIGHT = -1, 0, 1, 2, 3, 4
+RES_NONE, RES_TWO, RES_FRONT, RES_REAR, RES_PYTHON = 0, 1, 2, 3, 4
 
 
 class NativeWindow:
@@ -39,6 +40,9 @@ class NativeWindow:
             self.patches[i].colour = i
         # which 8x8x8 cells of BGR space are inside which box, filled in as colours are seen
         self.lut = self.ffi.new("uint8_t[]", 32768)
+        self.window = self.ffi.new("int32_t[4]")
+        self.ctx = self.ffi.new("track_ctx_t *")
+        self._grid: Any = None  # keeps ctx.grid's memory
         self.mask_cap = 0
         self.masks = np.zeros(0, np.uint8)
         self._masks_c: Any = None
@@ -61,14 +65,25 @@ class NativeWindow:
         buf = self.ffi.from_buffer("uint8_t[]", image)
         return buf, buf + (oy * image.strides[0] + 3 * ox)
 
-    def measure(self, ptr: Any, width: int, height: int, stride: int, count: int, cap: int) -> None:
-        """Measure ``patches[:count]`` (filled in by the caller) in the frame at ``ptr``."""
+    def set_grid(self, rows: list[list[float | None]] | None, step_px: float) -> None:
+        """The scale map (metres per pixel, None: unknown) the window sizes come from."""
+        if rows is None:
+            self._grid, self.ctx.grid = None, self.ffi.NULL
+            return
+        flat = [(v if v is not None else 0.0) for row in rows for v in row]
+        self._grid = self.ffi.new("double[]", flat)
+        self.ctx.grid, self.ctx.grid_rows, self.ctx.grid_cols = self._grid, len(rows), len(rows[0])
+        self.ctx.grid_step_px = step_px
+
+    def track(self, ptr: Any, width: int, height: int, stride: int, count: int, margin_px: float, cap: int) -> int:
+        """The tracking window of ``patches[:count]`` (predictions etc. filled in by the caller) in
+        the frame at ``ptr``: window_track()'s return value; the window is in :attr:`window`."""
         self._ensure(cap)
-        self.lib.window_measure(ptr, width, height, stride, self.colours, self.n, self.lut, self.patches, count,
-                                self._masks_c, self.mask_cap)
+        return self.lib.window_track(ptr, width, height, stride, self.colours, self.n, self.lut, self.ctx, self.patches,
+                                     count, margin_px, self.window, self._masks_c, self.mask_cap)
 
     def mask(self, i: int, w: int, h: int) -> np.ndarray:
-        """Patch ``i``'s mask from the last :meth:`measure` (a view: valid until the next call)."""
+        """Patch ``i``'s mask from the last :meth:`track` (a view: valid until the next call)."""
         return self.masks[i * self.mask_cap : i * self.mask_cap + w * h].reshape(h, w)
 
     def subsample_masks(self, ptr: Any, stride: int, sw: int, sh: int, dw: int, dh: int) -> np.ndarray | None:
@@ -88,6 +103,6 @@ def load_window(bounds: list[HsvBounds]) -> NativeWindow | None:
     if os.environ.get(VISION_DISABLE_ENV, "1") == "0":
         return None
     mod = load_compiled("host.native._host_native", DISABLE_ENV, "the tracker measures with OpenCV calls")
-    if mod is None or not hasattr(mod.lib, "window_measure") or not 1 <= len(bounds) <= 4:
+    if mod is None or not hasattr(mod.lib, "window_track") or not 1 <= len(bounds) <= 4:
         return None
     return NativeWindow(mod, bounds)

@@ -35,8 +35,8 @@ import numpy as np
 
 from host.vision.geometry import CameraModel
 from host.vision.marker import HsvBounds, RobotMarker
-from host.vision.native_window import (WIN_EMPTY, WIN_ERROR, WIN_GENERAL, WIN_MEASURED, WIN_NO_WEIGHT, NativeWindow,
-                                       load_window)
+from host.vision.native_window import (RES_FRONT, RES_NONE, RES_PYTHON, RES_REAR, WIN_EMPTY, WIN_ERROR, WIN_GENERAL,
+                                       WIN_MEASURED, WIN_NO_WEIGHT, NativeWindow, load_window)
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +132,7 @@ class _Track:
     confirmed: int = 0
     models: list[_PatchModel | None] | None = None  # learned per patch (kept when LOST)
     spacing_px: float | None = None  # learned disc spacing (two-patch, no geometry)
+    learned: int = 0  # bumped whenever models / spacing_px change (the compiled window's copy follows)
     last_uv: tuple[float, float] | None = None  # where it was last seen (kept when LOST)
 
 
@@ -307,6 +308,29 @@ def _shape_quality(w_px: int, h_px: int, count_px: int | None) -> float:
     return q
 
 
+def _window_box(w: int, h: int, pred: list[Point], rs: list[float],
+                margin_px: float) -> tuple[int, int, int, int] | None:
+    """The window [x0, x1) x [y0, y1) around the predicted patches (window.c lays it out alike)."""
+    rmax = max(rs)
+    half = rmax + margin_px + 4.0 if rmax > 0 else 12.0 + margin_px
+    if len(pred) == 2:
+        (u_a, v_a), (u_b, v_b) = pred
+        x0, y0 = max(0, int(min(u_a, u_b) - half)), max(0, int(min(v_a, v_b) - half))
+        x1, y1 = min(w, int(max(u_a, u_b) + half) + 2), min(h, int(max(v_a, v_b) + half) + 2)
+    else:
+        (u_a, v_a), = pred
+        x0, y0 = max(0, int(u_a - half)), max(0, int(v_a - half))
+        x1, y1 = min(w, int(u_a + half) + 2), min(h, int(v_a + half) + 2)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    if x1 - x0 < _MIN_SIMD_WIDTH_PX and w >= _MIN_SIMD_WIDTH_PX:
+        # OpenCV's BGR->HSV takes a scalar path below 64 columns (3-4x slower than
+        # converting 64 columns with SIMD): widen narrow windows.
+        x0 = max(0, min(x0 - (_MIN_SIMD_WIDTH_PX - (x1 - x0)) // 2, w - _MIN_SIMD_WIDTH_PX))
+        x1 = x0 + _MIN_SIMD_WIDTH_PX
+    return x0, y0, x1, y1
+
+
 def _patch_box(x0: int, y0: int, x1: int, y1: int, pu: float, pv: float, r: float,
                margin_px: float) -> tuple[int, int, int, int] | None:
     """A patch's own box inside the window [x0, x1) x [y0, y1), in window pixels (keeps
@@ -390,10 +414,6 @@ class MarkerTracker:
         # colour projection of the soft centroid per patch: (k as 4 floats, frames since
         # measured, k as the 1x4 float32 matrix cv2.transform takes or None until needed)
         self._kcache: list[tuple[tuple[float, ...], int, np.ndarray | None] | None] = [None] * len(self.bounds)
-        self._native: NativeWindow | None = None if native is False else load_window(self.bounds)
-        if native and self._native is None:
-            raise RuntimeError("the compiled tracker window is not available (build it with 'make setup')")
-        self._frame_c: tuple | None = None  # (buffer, pointer at the search region's origin) during a call
         roi = self.config.roi_px
         if roi is not None:
             x, y, w, h = (int(v) for v in roi)
@@ -409,6 +429,57 @@ class MarkerTracker:
         else:
             # Keep the smallest patch >= ~1.2 px in radius after subsampling so it still shows.
             self.subsample = int(min(max(math.floor(r_px / 1.2), 1), 4))
+        self._native: NativeWindow | None = None if native is False else load_window(self.bounds)
+        if native and self._native is None:
+            raise RuntimeError("the compiled tracker window is not available (build it with 'make setup')")
+        if self._native is not None:
+            self._setup_native(self._native)
+        self._synced: tuple[object, int] | None = None  # (track, learned) the compiled copy is of
+        self._frame_c: tuple | None = None  # (buffer, pointer at the search region's origin) during a call
+
+    def _setup_native(self, nat: NativeWindow) -> None:
+        """What the compiled window needs to know once: geometry and configuration."""
+        cfg = self.config
+        for i in range(len(self.bounds)):
+            p = nat.patches[i]
+            p.colour = i
+            p.area_lo, p.area_hi = cfg.area_tolerance
+            p.limit_lo, p.limit_hi = cfg.area_limits
+        ctx = nat.ctx
+        nat.set_grid(self.scale._rows if self.scale.grid is not None else None, self.scale.step)
+        ctx.ox_px, ctx.oy_px = self._ox, self._oy
+        ctx.radius_m = (self._radii_m + [0.0, 0.0])[:2]
+        ctx.spacing_m = self._spacing_m
+        ctx.two = int(self._two)
+        ctx.accept_confidence, ctx.tentative_confidence = cfg.accept_confidence, cfg.tentative_confidence
+        ctx.max_jump_px = cfg.max_jump_px
+        ctx.spacing_tolerance = cfg.spacing_tolerance
+        ctx.spacing_limit = cfg.spacing_limit if self.scale.grid is not None else cfg.learned_spacing_limit
+        ctx.learned_area_lo, ctx.learned_area_hi = cfg.learned_area_limits
+        ctx.chroma_limit = cfg.learned_chroma_limit
+        ctx.brightness_lo, ctx.brightness_hi = cfg.learned_brightness_limits
+        # the largest disc radius the scale map gives (the mask buffer is sized for it)
+        g = self.scale.grid
+        finest = float(np.nanmin(np.where(g > 0, g, np.nan))) if g is not None and np.any(g > 0) else None
+        self._geo_rmax = max(self._radii_m) / finest if finest else 0.0
+        self._native_rmax = self._geo_rmax
+
+    def _sync_native(self) -> None:
+        """Copy what was learned of the target to the compiled window (when it changed)."""
+        tr = self.track
+        ctx = self._native.ctx
+        models = tr.models
+        ctx.models_known = int(models is not None)
+        for i in range(len(self.bounds)):
+            m = models[i] if models is not None else None
+            ctx.has_model[i] = int(m is not None)
+            if m is not None:
+                ctx.model_area_ratio[i] = m.area_ratio
+                ctx.model_bgr[i] = list(m.bgr)
+        ctx.spacing_px = tr.spacing_px or 0.0
+        self._synced = (tr, tr.learned)
+        learned_r = [math.sqrt(m.area_ratio / math.pi) for m in (models or []) if m is not None and m.area_ratio > 0]
+        self._native_rmax = max([self._geo_rmax, *learned_r])
 
     # -- expected sizes (positions in search-region pixels) ---------------------------
     def _mpp(self, u: float, v: float) -> float | None:
@@ -557,6 +628,7 @@ class MarkerTracker:
             return
         if tr.models is None:
             tr.models = [None] * len(self.bounds)
+        tr.learned += 1
         a = cfg.learn_rate
         for i, o in enumerate((res.front, res.rear)[: len(self.bounds)]):
             if o is None:
@@ -598,6 +670,10 @@ class MarkerTracker:
         geometry nor what was learned is left out: with one of two patches left the
         result is a one-disc measurement, with none it is None.
         """
+        if self._frame_c is not None:
+            res = self._measure_window_native(image, pred, margin_px, fast)
+            if res is not NotImplemented:
+                return res
         h, w = image.shape[:2]
         rs = []
         for i, (pu, pv) in enumerate(pred):
@@ -608,32 +684,20 @@ class MarkerTracker:
         if max(rs) <= 0 and models is not None:
             # no geometry: the learned area gives the radius (sizes only; nothing is "expected")
             rs = [math.sqrt(m.area_ratio / math.pi) if m is not None and m.area_ratio > 0 else 0.0 for m in models]
-        rmax = max(rs)
-        half = rmax + margin_px + 4.0 if rmax > 0 else 12.0 + margin_px
-        if len(pred) == 2:
-            (u_a, v_a), (u_b, v_b) = pred
-            x0, y0 = max(0, int(min(u_a, u_b) - half)), max(0, int(min(v_a, v_b) - half))
-            x1, y1 = min(w, int(max(u_a, u_b) + half) + 2), min(h, int(max(v_a, v_b) + half) + 2)
-        else:
-            (u_a, v_a), = pred
-            x0, y0 = max(0, int(u_a - half)), max(0, int(v_a - half))
-            x1, y1 = min(w, int(u_a + half) + 2), min(h, int(v_a + half) + 2)
-        if x1 - x0 < 3 or y1 - y0 < 3:
-            return None
-        if x1 - x0 < _MIN_SIMD_WIDTH_PX and w >= _MIN_SIMD_WIDTH_PX:
-            # OpenCV's BGR->HSV takes a scalar path below 64 columns (3-4x slower than
-            # converting 64 columns with SIMD): widen narrow windows.
-            x0 = max(0, min(x0 - (_MIN_SIMD_WIDTH_PX - (x1 - x0)) // 2, w - _MIN_SIMD_WIDTH_PX))
-            x1 = x0 + _MIN_SIMD_WIDTH_PX
         lo_g, hi_g = self.config.area_tolerance
-        if self._frame_c is not None:
-            obs = self._measure_patches_native(image, x0, y0, x1, y1, pred, rs, exps, margin_px, fast, lo_g, hi_g)
-        else:
-            win = image[y0:y1, x0:x1]
-            hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
-            obs = [self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast,
-                                       lo_g, hi_g) for i, (pu, pv) in enumerate(pred)]
+        win_box = _window_box(w, h, pred, rs, margin_px)
+        if win_box is None:
+            return None
+        x0, y0, x1, y1 = win_box
+        win = image[y0:y1, x0:x1]
+        hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
+        obs = [self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast,
+                                   lo_g, hi_g) for i, (pu, pv) in enumerate(pred)]
         confs = [0.0 if o is None else self._patch_confidence(o, i) for i, o in enumerate(obs)]
+        return self._choose(obs, confs, pred)
+
+    def _choose(self, obs: list[PatchObservation | None], confs: list[float], pred: list[Point]) -> TrackResult | None:
+        """Both discs, one of them (one-disc) or nothing, from the patch confidences."""
         if len(obs) == 1:
             if obs[0] is None:
                 return None
@@ -656,80 +720,99 @@ class MarkerTracker:
             conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, cfg.area_tolerance, cfg.area_limits))
         return min(conf, self._model_match(i, o.area_px, o.expected_area_px, o.bgr))
 
-    def _measure_patches_native(self, image, x0, y0, x1, y1, pred, rs, exps, margin_px, fast, lo_g, hi_g):
-        """All patches of the window in one compiled call (the common case: one disc-sized
-        blob per patch box, measured exactly as :meth:`_measure_patch` does). A box the call
-        leaves to Python (several blobs; too big) goes on with its mask, or the OpenCV path."""
+    def _measure_window_native(self, image: np.ndarray, pred: list[Point], margin_px: float,
+                               fast: bool) -> TrackResult | None:
+        """:meth:`_measure_window` in one compiled call (host/native/window.c), or NotImplemented
+        when the call cannot (then the OpenCV path measures).
+
+        The common case (one disc-sized blob per patch box) is measured, scored and chosen there
+        exactly as the Python path does; a box it leaves to Python (several blobs; too big) goes
+        on here with its mask (or the OpenCV calls), and the choice is made in Python."""
         nat = self._native
         jobs = nat.patches
         refresh = self.config.colour_refresh_frames
-        boxes: list[tuple[int, int, int, int] | None] = []
-        cap = 0
-        n = 0
-        for i, (pu, pv) in enumerate(pred):
-            box = _patch_box(x0, y0, x1, y1, pu, pv, rs[i], margin_px)
-            boxes.append(box)
-            if box is None:
-                continue
-            bx0, by0, bx1, by1 = box
-            p = jobs[n]
-            n += 1
-            p.colour = i
-            p.x0, p.y0, p.x1, p.y1 = x0 + bx0, y0 + by0, x0 + bx1, y0 + by1
-            cap = max(cap, (bx1 - bx0) * (by1 - by0))
-            p.r_px, p.area_lo, p.area_hi = rs[i], lo_g, hi_g
-            cached = self._kcache[i] if fast else None
+        kcache = self._kcache
+        tr = self.track
+        if self._synced is None or self._synced[0] is not tr or self._synced[1] != tr.learned:
+            self._sync_native()
+        n = len(pred)
+        for i in range(n):
+            p = jobs[i]
+            p.pred_u_px, p.pred_v_px = pred[i]
+            cached = kcache[i] if fast else None
             if cached is not None and cached[1] < refresh:
                 p.measure_colour = 0
                 p.k = cached[0]
             else:
                 p.measure_colour = 1
-        if n:
-            h, w = image.shape[:2]
-            nat.measure(self._frame_c[1], w, h, image.strides[0], n, cap)
+        h, w = image.shape[:2]
+        ret = nat.track(self._frame_c[1], w, h, image.strides[0], n, margin_px, self._mask_cap(margin_px))
+        if ret == -1:
+            return None  # the window is too small
+        if ret < 0:
+            return NotImplemented
+        ctx = nat.ctx
+        code = ctx.result
         obs: list[PatchObservation | None] = []
-        j = 0
+        confs: list[float] = []
         win = hsv = None
-        for i, box in enumerate(boxes):
-            if box is None:
-                obs.append(None)
-                continue
-            p = jobs[j]
-            j += 1
+        for i in range(n):
+            p = jobs[i]
             status = p.status
             if status == WIN_MEASURED:
                 if p.measure_colour:
-                    kt = (p.k[0], p.k[1], p.k[2], p.k[3])
-                    self._kcache[i] = (kt, 0, None)
-                    colour = (p.patch_bgr[0], p.patch_bgr[1], p.patch_bgr[2])
+                    k = p.k
+                    kcache[i] = ((k[0], k[1], k[2], k[3]), 0, None)
+                    c = p.patch_bgr
+                    colour = (c[0], c[1], c[2])
                 else:
-                    c = self._kcache[i]
-                    self._kcache[i] = (c[0], c[1] + 1, c[2])
+                    c = kcache[i]
+                    kcache[i] = (c[0], c[1] + 1, c[2])
                     colour = None
-                obs.append(_observation(image, p.u_px, p.v_px, p.area_px, p.x0 + p.bx, p.y0 + p.by, p.bw, p.bh,
-                                        exps[i], colour))
-            elif status == WIN_EMPTY:
-                obs.append(None)
-            elif status == WIN_GENERAL:
-                bx0, by0, bx1, by1 = box
-                mask = nat.mask(j - 1, bx1 - bx0, by1 - by0)
-                obs.append(self._patch_from_mask(image, mask, (p.bx, p.by, p.bw, p.bh), x0 + bx0, y0 + by0, i,
-                                                 pred[i][0], pred[i][1], rs[i], exps[i], fast, lo_g, hi_g))
+                obs.append(PatchObservation((p.u_px, p.v_px), p.area_px, p.exp_area_px or None, p.quality, colour))
+                confs.append(p.confidence)
+                continue
+            o = None
+            if status == WIN_GENERAL:
+                mask = nat.mask(i, p.x1 - p.x0, p.y1 - p.y0)
+                o = self._patch_from_mask(image, mask, (p.bx, p.by, p.bw, p.bh), p.x0, p.y0, i, pred[i][0],
+                                          pred[i][1], p.r_px, p.exp_area_px or None, fast, *self.config.area_tolerance)
             elif status == WIN_ERROR:
+                x0, y0, x1, y1 = nat.window[0], nat.window[1], nat.window[2], nat.window[3]
                 if win is None:
                     win = image[y0:y1, x0:x1]
                     hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
-                obs.append(self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pred[i][0], pred[i][1], rs[i],
-                                               exps[i], margin_px, fast, lo_g, hi_g))
-            else:  # no contrast / no weight: as the Python path, which has advanced the colour cache
+                o = self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pred[i][0], pred[i][1], p.r_px,
+                                        p.exp_area_px or None, margin_px, fast, *self.config.area_tolerance)
+            elif status != WIN_EMPTY:  # no contrast / no weight: the colour cache moves as in Python
                 if p.measure_colour:
                     if status == WIN_NO_WEIGHT:
-                        self._kcache[i] = ((p.k[0], p.k[1], p.k[2], p.k[3]), 0, None)
+                        k = p.k
+                        kcache[i] = ((k[0], k[1], k[2], k[3]), 0, None)
                 else:
-                    c = self._kcache[i]
-                    self._kcache[i] = (c[0], c[1] + 1, c[2])
-                obs.append(None)
-        return obs
+                    c = kcache[i]
+                    kcache[i] = (c[0], c[1] + 1, c[2])
+            obs.append(o)
+            confs.append(0.0 if o is None else self._patch_confidence(o, i))
+        if code == RES_PYTHON:
+            return self._choose(obs, confs, pred)
+        if code == RES_NONE:
+            return None
+        one_disc = None
+        if code == RES_FRONT:
+            one_disc, front, rear = "front", obs[0], None
+        elif code == RES_REAR:
+            one_disc, front, rear = "rear", None, obs[1]
+        else:
+            front, rear = obs[0], (obs[1] if n == 2 else None)
+        return TrackResult(self.marker.name, True, ctx.confidence, tr.status, (ctx.centre_u_px, ctx.centre_v_px),
+                           front, rear, one_disc=one_disc)
+
+    def _mask_cap(self, margin_px: float) -> int:
+        """Mask bytes per patch for boxes at this margin (a box side is < 2 (r + margin + 4) + 4)."""
+        r = max(self._native_rmax, 8.0)
+        side = 2.0 * (r + margin_px + 4.0) + 4.0
+        return int(side * side) if side <= 1024.0 else 0
 
     def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g):
         """One patch in its own box inside the window: blob, soft centroid, observation.

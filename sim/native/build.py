@@ -57,20 +57,46 @@ WINDOW_CDEF = """
 typedef struct { uint8_t lo[3], hi[3]; uint8_t hsv; uint8_t wraps; uint8_t dlo[256], dhi[256]; } colour_box_t;
 void colour_prepare(colour_box_t *c);
 typedef struct {
-    int32_t x0, y0, x1, y1;
-    int32_t colour;
+    double pred_u_px, pred_v_px;
     double r_px;
-    double area_lo, area_hi;
+    double exp_area_px;
     int32_t measure_colour;
     float k[4];
+    int32_t colour;
+    double area_lo, area_hi;
+    double limit_lo, limit_hi;
     int32_t status;
+    int32_t x0, y0, x1, y1;
     int32_t bx, by, bw, bh;
     double u_px, v_px, area_px;
+    double quality;
+    double confidence;
     double patch_bgr[3];
 } window_patch_t;
-int32_t window_measure(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                       const colour_box_t *colours, int32_t ncolours, uint8_t *lut,
-                       window_patch_t *patches, int32_t n, uint8_t *masks, int32_t mask_cap);
+typedef struct {
+    const double *grid;
+    int32_t grid_rows, grid_cols;
+    double grid_step_px;
+    double ox_px, oy_px;
+    double radius_m[2];
+    double spacing_m;
+    int32_t two;
+    double accept_confidence, tentative_confidence, max_jump_px;
+    double spacing_tolerance, spacing_limit;
+    double learned_area_lo, learned_area_hi, chroma_limit, brightness_lo, brightness_hi;
+    int32_t models_known;
+    int32_t has_model[2];
+    double model_area_ratio[2];
+    double model_bgr[2][3];
+    double spacing_px;
+    int32_t result;
+    double confidence;
+    double centre_u_px, centre_v_px;
+} track_ctx_t;
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
+                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
+                     window_patch_t *patches, int32_t n, double margin_px, int32_t *window, uint8_t *masks,
+                     int32_t mask_cap);
 int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t y0, int32_t sw, int32_t sh,
                         int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
                         uint8_t *masks);
