@@ -310,8 +310,6 @@ static int patch_box(const int *win, const window_patch_t *p, double margin_px, 
     return box[2] - box[0] >= 3 && box[3] - box[1] >= 3;
 }
 
-#define MIN_SIMD_WIDTH_PX 64 /* tracker.py's _MIN_SIMD_WIDTH_PX: the window layout is the same */
-
 /* ScaleMap.m_per_px() at (u, v) in search-region pixels; 0 when unknown. */
 static double m_per_px(const track_ctx_t *ctx, double u, double v)
 {
@@ -456,12 +454,8 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
     x1 = x1 < width ? x1 : width, y1 = y1 < height ? y1 : height;
     if (x1 - x0 < 3 || y1 - y0 < 3)
         return -1;
-    if (x1 - x0 < MIN_SIMD_WIDTH_PX && width >= MIN_SIMD_WIDTH_PX) {
-        int nx = x0 - (MIN_SIMD_WIDTH_PX - (x1 - x0)) / 2;
-        nx = nx < width - MIN_SIMD_WIDTH_PX ? nx : width - MIN_SIMD_WIDTH_PX;
-        x0 = nx > 0 ? nx : 0;
-        x1 = x0 + MIN_SIMD_WIDTH_PX;
-    }
+    /* (the Python path widens narrow windows to 64 columns for OpenCV's SIMD HSV; a patch box
+     * lies inside the window or is clipped by the image either way, so nothing changes here) */
     win[0] = x0, win[1] = y0, win[2] = x1, win[3] = y1;
     for (i = 0; i < n; i++) {
         window_patch_t *p = &patches[i];
