@@ -14,27 +14,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from host.control.base import ControlOutput
+from host.control.base import ControlOutput, Vec2
 from host.interfaces import WheelDuty
 from host.model import Actuator, DcMotor
 
+# (right, left) pairs of plain floats: this runs every control step (no numpy on 2-vectors)
 
-def saturate_wheels(values: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:
+
+def saturate_wheels(values: Vec2, limit: float) -> tuple[Vec2, bool]:
     """Scale both wheels together so the larger is at the limit (keeps the curvature)."""
-    a, b = float(values[0]), float(values[1])
+    a, b = values
     peak = max(abs(a), abs(b))
     if peak <= limit:
         return values, False
     k = limit / peak
-    return np.array([a * k, b * k]), True
+    return (a * k, b * k), True
 
 
 @dataclass(slots=True)
 class ActuationResult:
     duty: WheelDuty
-    torque_nm: np.ndarray  # what the duty will produce (the model's best estimate)
+    torque_nm: Vec2  # what the duty will produce (the model's best estimate)
     saturated: bool
 
 
@@ -55,38 +55,43 @@ class Actuation:
         if self.actuator.motor is not None and volts > self.actuator.motor.driver_drop_v + 0.5:
             self.supply_v = volts
 
-    def command(self, out: ControlOutput, wheel_speed_rad_s: np.ndarray) -> ActuationResult:
+    def command(self, out: ControlOutput, wheel_speed_rad_s: Vec2) -> ActuationResult:
+        """The duty for a request, given the estimated wheel speeds [ω_r, ω_l] (rad/s)."""
         if self.actuator.kind == "torque":
             return self._torque_drive(out, wheel_speed_rad_s)
         return self._dc_motor(out, wheel_speed_rad_s)
 
-    def _torque_drive(self, out: ControlOutput, wheel_speed: np.ndarray) -> ActuationResult:
+    def _torque_drive(self, out: ControlOutput, wheel_speed: Vec2) -> ActuationResult:
         limit = self.actuator.torque_limit_nm * self.limits.duty_limit
         if out.torque_nm is not None:
             torque = out.torque_nm
         else:
-            torque = self.limits.speed_loop_gain_nm_s * (np.asarray(out.wheel_speed_rad_s) - wheel_speed)
+            assert out.wheel_speed_rad_s is not None
+            k, (req_r, req_l) = self.limits.speed_loop_gain_nm_s, out.wheel_speed_rad_s
+            torque = (k * (req_r - wheel_speed[0]), k * (req_l - wheel_speed[1]))
         torque, saturated = saturate_wheels(torque, limit)
         full_scale = self.actuator.torque_limit_nm
-        return ActuationResult(WheelDuty(float(torque[0]) / full_scale, float(torque[1]) / full_scale),
-                               torque, saturated)
+        return ActuationResult(WheelDuty(torque[0] / full_scale, torque[1] / full_scale), torque, saturated)
 
-    def _dc_motor(self, out: ControlOutput, wheel_speed: np.ndarray) -> ActuationResult:
+    def _dc_motor(self, out: ControlOutput, wheel_speed: Vec2) -> ActuationResult:
         motor = self.actuator.motor
         assert motor is not None
-        emf = motor.back_emf_v_s_per_rad * wheel_speed
+        k_e = motor.back_emf_v_s_per_rad
         if out.torque_nm is not None:
-            current = np.asarray(out.torque_nm, float) / (motor.gear_efficiency * motor.back_emf_v_s_per_rad)
-            volts = motor.resistance_ohm * current + emf
+            amps_per_nm = motor.gear_efficiency * k_e
+            volts = tuple(motor.resistance_ohm * (tau / amps_per_nm) + k_e * w
+                          for tau, w in zip(out.torque_nm, wheel_speed))
         else:
             # steady-state speed → voltage (what common diff-drive stacks do with PWM)
-            volts = motor.back_emf_v_s_per_rad * np.asarray(out.wheel_speed_rad_s, float)
-        duty = self._volts_to_duty(motor, volts)
-        duty, saturated = saturate_wheels(duty, self.limits.duty_limit)
-        torque = motor.wheel_torque_nm(duty, wheel_speed, self.supply_v)
-        return ActuationResult(WheelDuty(float(duty[0]), float(duty[1])), torque, saturated)
+            assert out.wheel_speed_rad_s is not None
+            volts = tuple(k_e * w for w in out.wheel_speed_rad_s)
+        duty, saturated = saturate_wheels((self._volts_to_duty(motor, volts[0]), self._volts_to_duty(motor, volts[1])),
+                                          self.limits.duty_limit)
+        torque = (motor.wheel_torque_nm(duty[0], wheel_speed[0], self.supply_v),
+                  motor.wheel_torque_nm(duty[1], wheel_speed[1], self.supply_v))
+        return ActuationResult(WheelDuty(duty[0], duty[1]), torque, saturated)
 
-    def _volts_to_duty(self, motor: DcMotor, volts: np.ndarray) -> np.ndarray:
+    def _volts_to_duty(self, motor: DcMotor, volts: float) -> float:
         # add the bridge drop so the motor sees `volts` (dead-band compensation)
-        magnitude = np.where(np.abs(volts) > 1e-6, np.abs(volts) + motor.driver_drop_v, 0.0)
-        return np.sign(volts) * magnitude / self.supply_v
+        magnitude = abs(volts) + motor.driver_drop_v if abs(volts) > 1e-6 else 0.0
+        return (magnitude if volts > 0.0 else (-magnitude if volts < 0.0 else 0.0)) / self.supply_v

@@ -19,13 +19,21 @@ if TYPE_CHECKING:
     from host.model import Actuator, RobotGeometry
 
 
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+_NAN3: Vec3 = (math.nan, math.nan, math.nan)
+
+
 @dataclass(slots=True)
 class StateEstimate:
+    """The state at one control instant, as plain tuples of floats (made every step; numpy's
+    per-call cost on 2- and 3-vectors would dominate the step)."""
+
     t_s: float
-    q: np.ndarray
-    nu: np.ndarray
-    q_dot: np.ndarray
-    q_ddot_prev: np.ndarray
+    q: Vec3  # [x, y, θ] of point C
+    nu: Vec2  # [v, ω]
+    q_dot: Vec3  # q̇ = S(q) ν
+    q_ddot_prev: Vec3  # q̈ over the last control period
     valid: bool = True  # False while the pose is unknown (marker lost)
 
 
@@ -61,8 +69,7 @@ class StateFeedbackEstimator:
         x, y, th, v, w = self.state_fn()
         c, s, d = math.cos(th), math.sin(th), self.d_m
         q_dot = (c * v - d * s * w, s * v + d * c * w, w)
-        return StateEstimate(t_s, np.array((x, y, th)), np.array((v, w)), np.array(q_dot),
-                             np.array(self._accel.floats(t_s, q_dot)))
+        return StateEstimate(t_s, (x, y, th), (v, w), q_dot, self._accel.floats(t_s, q_dot))
 
     def command_sent(self, t_s: float, duty) -> None:  # noqa: ANN001
         """True state needs no input history."""
@@ -296,8 +303,7 @@ class VisionEstimator:
         for m in self.measurements():
             self._fuse(m)
         if self._anchor is None:  # nothing seen yet: no pose at all
-            nan3 = np.full(3, np.nan)
-            return StateEstimate(t_s, nan3, np.full(2, np.nan), nan3, np.zeros(3), valid=False)
+            return StateEstimate(t_s, _NAN3, (math.nan, math.nan), _NAN3, (0.0, 0.0, 0.0), valid=False)
         t_a, X, _ = self._anchor
         # never extrapolate further than max_age past the last fusion: beyond it the pose is unknown
         horizon = min(t_s + self.config.command_delay_s, t_a + self.config.max_age_s)
@@ -307,8 +313,7 @@ class VisionEstimator:
         q_dot = (c * v - d * s * w, s * v + d * c * w, w)  # S(q) ν, eq. (3)
         q_ddot = self._accel.floats(t_s, q_dot)
         valid = (t_s - self._last_accept_s) <= self.config.max_age_s
-        return StateEstimate(t_s, np.array((x, y, th)), np.array((v, w)), np.array(q_dot), np.array(q_ddot),
-                             valid=valid)
+        return StateEstimate(t_s, (x, y, th), (v, w), q_dot, q_ddot, valid=valid)
 
     @property
     def lumped_acceleration(self) -> np.ndarray:

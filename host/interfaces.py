@@ -21,7 +21,7 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Pose2D:
     """Planar pose of the robot's reference point C."""
 
@@ -99,7 +99,7 @@ class FirmwareState(enum.IntEnum):
     FAULT = 3  # internal fault (e.g. low battery, watchdog reset): motors off
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class WheelDuty:
     """Normalised motor duty per wheel, in [-1, 1] (sign = direction)."""
 
@@ -122,7 +122,7 @@ class LinkInfo:
     failsafe_timeout_ms: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Telemetry:
     """One telemetry report from the firmware."""
 

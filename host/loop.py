@@ -28,7 +28,6 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Protocol, Sequence
 
-import numpy as np
 
 from host.actuation import Actuation
 from host.control.base import ControlInput, ControlOutput, Controller
@@ -57,7 +56,7 @@ StepObserver = Callable[[Sequence[float]], None]
 class Estimator(Protocol):
     def estimate(self, t_s: float) -> StateEstimate: ...
 
-    def command_sent(self, t_s: float, duty: np.ndarray) -> None: ...
+    def command_sent(self, t_s: float, duty: tuple[float, float]) -> None: ...
 
 
 class Pacer(Protocol):
@@ -275,7 +274,7 @@ class ControlLoop:
         telemetry = self.link.latest_telemetry()
         if telemetry is not None:
             self.actuation.set_supply_voltage(telemetry.battery_v)
-        q = est.q.tolist()
+        q = est.q
         if est.valid and cfg.arena is not None and self._outside_arena(q):
             self.stop_reason = "arena edge"
             self.run_log.event(t, f"robot at ({q[0]:.3f}, {q[1]:.3f}) m reached the arena margin: stopped")
@@ -308,26 +307,26 @@ class ControlLoop:
         self._last_t = t
         ref = self.trajectory.sample(self._ref_t)
         if moving:
-            out = self.controller.step(ControlInput(t, est.q, est.nu, est.q_dot, est.q_ddot_prev, ref))
-            v, w = est.nu.tolist()
+            out = self.controller.step(ControlInput(t, q, est.nu, est.q_dot, est.q_ddot_prev, ref))
+            v, w = est.nu
             half_track, r = self._wheel
-            act = self.actuation.command(out, np.array(((v + half_track * w) / r, (v - half_track * w) / r)))
+            act = self.actuation.command(out, ((v + half_track * w) / r, (v - half_track * w) / r))
             self.controller.applied(act.torque_nm, act.saturated)
             duty, saturated = act.duty, act.saturated
-            tau_r, tau_l = np.asarray(act.torque_nm, float).tolist()
+            tau_r, tau_l = act.torque_nm
             if out.torque_nm is not None:
-                req_r, req_l = np.asarray(out.torque_nm, float).tolist()
-            s = (*out.sliding_variable.tolist(), math.nan, math.nan, math.nan)[:3]
-            k_hat = (*out.switching_gain.tolist(), math.nan, math.nan, math.nan)[:3]
+                req_r, req_l = out.torque_nm
+            s = (*out.sliding_variable, math.nan, math.nan, math.nan)[:3]
+            k_hat = (*out.switching_gain, math.nan, math.nan, math.nan)[:3]
         elif self._teleop_cleared and op is not None:
             # the operator's ν = [v, ω] as a wheel-speed request: the same actuation as a controller's
-            v, w = est.nu.tolist()
+            v, w = est.nu
             half_track, r = self._wheel
-            request = np.array(((op.v_m_s + half_track * op.w_rad_s) / r, (op.v_m_s - half_track * op.w_rad_s) / r))
+            request = ((op.v_m_s + half_track * op.w_rad_s) / r, (op.v_m_s - half_track * op.w_rad_s) / r)
             act = self.actuation.command(ControlOutput(None, request),
-                                         np.array(((v + half_track * w) / r, (v - half_track * w) / r)))
+                                         ((v + half_track * w) / r, (v - half_track * w) / r))
             duty, saturated = act.duty, act.saturated
-            tau_r, tau_l = np.asarray(act.torque_nm, float).tolist()
+            tau_r, tau_l = act.torque_nm
         self.link.send_duty(duty)
         self.estimator.command_sent(t + t0, (duty.right, duty.left))
         # host latency: from the frame's arrival (or the tick) to the command written
@@ -340,7 +339,7 @@ class ControlLoop:
         truth = self.truth_fn(t + t0) if self.truth_fn is not None else None
         measured = self.measured_fn() if self.measured_fn else None
         q_meas = (measured.x_m, measured.y_m, measured.theta_rad) if measured else (q if not self.measured_fn else _NAN3)
-        x_ref, y_ref = ref.position_m.tolist()
+        x_ref, y_ref = ref.position_m
         e_theta = math.remainder(ref.heading_rad - q[2], _TWO_PI)
         row = [t, *q_meas, *q,
                *((truth.x_m, truth.y_m, truth.theta_rad) if truth else _NAN3),

@@ -61,13 +61,13 @@ class DcMotor:
     gear_efficiency: float  # η in (0, 1]
     pwm_bits: int = 8  # firmware PWM resolution (quantisation of the duty)
 
-    def wheel_torque_nm(self, duty: np.ndarray, wheel_speed_rad_s: np.ndarray,
-                        supply_v: float | None = None) -> np.ndarray:
-        """Torque at each wheel for a duty in [-1, 1] (the duty is applied as given)."""
+    def wheel_torque_nm(self, duty: float, wheel_speed_rad_s: float, supply_v: float | None = None) -> float:
+        """Torque at one wheel for a duty in [-1, 1] (the duty is applied as given)."""
         v_supply = self.supply_v if supply_v is None else supply_v
-        duty = np.clip(duty, -1.0, 1.0)
+        duty = min(max(duty, -1.0), 1.0)
         # the bridge drops a fixed voltage while conducting: a dead band in duty
-        volts = np.sign(duty) * np.maximum(0.0, np.abs(duty) * v_supply - self.driver_drop_v)
+        magnitude = max(0.0, abs(duty) * v_supply - self.driver_drop_v)
+        volts = magnitude if duty > 0.0 else (-magnitude if duty < 0.0 else 0.0 * magnitude)
         current = (volts - self.back_emf_v_s_per_rad * wheel_speed_rad_s) / self.resistance_ohm
         return self.gear_efficiency * self.back_emf_v_s_per_rad * current
 

@@ -4,7 +4,6 @@ step (flushed as it goes, so nothing is lost on a crash or Ctrl-C) and ``summary
 from __future__ import annotations
 
 import array
-import csv
 import json
 import time
 from pathlib import Path
@@ -46,13 +45,15 @@ def default_run_dir(root: str | Path, scenario: str, controller: str) -> Path:
 
 
 class RunLog:
-    """The run folder. :meth:`step` only appends the row to a buffer of doubles: a writer
-    thread formats and writes it (the compiled formatter runs with the GIL released, beside
-    the loop), and the buffer is handed over at least every ``flush_s`` (0.25 s), so nothing
-    older than that is lost on a crash or Ctrl-C."""
+    """The run folder. :meth:`step` only appends the row to a buffer of doubles; at least every
+    ``flush_s`` (0.25 s) the buffer is formatted (the compiled formatter, ~1 µs a row) and
+    written and flushed at once, so nothing older than that is lost on a crash or Ctrl-C.
+
+    In the loop's own thread, not a writer thread: on these 2-core machines a second busy
+    thread slowed the loop more than the formatting it took over (docs/performance.md)."""
 
     FLUSH_S = 0.25
-    MAX_BATCH_ROWS = 2048  # a batch is handed over when it is this big, whatever the time
+    MAX_BATCH_ROWS = 2048  # a batch is written when it is this big, whatever the time
 
     def __init__(self, folder: Path, config: Mapping[str, Any]) -> None:
         self.folder = Path(folder)
@@ -61,15 +62,14 @@ class RunLog:
         self.folder.mkdir(parents=True, exist_ok=True)
         with open(self.folder / "config.yaml", "w", encoding="utf-8") as fh:
             yaml.safe_dump(_plain(config), fh, sort_keys=False)
-        self._fh = open(self.folder / "steps.csv", "wb")
+        self._fh = open(self.folder / "steps.csv", "wb", buffering=0)  # every write goes to the file
         self._fh.write((",".join(STEP_COLUMNS) + "\n").encode())
-        self._fh.flush()
         self.rows = 0
         (self.folder / "events.log").write_text("", encoding="utf-8")  # a reused folder starts afresh
         self._ncols = len(STEP_COLUMNS)
         self._buf = array.array("d")
         self._flushed_at = time.monotonic()
-        self._writer = _RowWriter(self._fh, self._ncols)
+        self._formatter = RowFormatter(self._ncols)
 
     def step(self, values: Sequence[float]) -> None:
         """One row of :data:`STEP_COLUMNS` (floats; NaN where not applicable)."""
@@ -78,29 +78,27 @@ class RunLog:
         self.rows += 1
         now = time.monotonic()
         if now - self._flushed_at > self.FLUSH_S or len(buf) >= self.MAX_BATCH_ROWS * self._ncols:
-            self._hand_over()
+            self._write_buffer()
             self._flushed_at = now
 
-    def _hand_over(self) -> None:
+    def _write_buffer(self) -> None:
         if self._buf:
-            self._writer.put(self._buf)
-            self._buf = array.array("d")
+            batch, self._buf = self._buf, array.array("d")
+            self._formatter.write(self._fh, batch)
 
     def event(self, t_s: float, message: str) -> None:
         with open(self.folder / "events.log", "a", encoding="utf-8") as fh:
             fh.write(f"{t_s:.3f} {message}\n")
 
     def flush(self) -> None:
-        """Every row so far written and flushed to the file (waits for the writer)."""
+        """Every row so far written to the file."""
         if not self._fh.closed:
-            self._hand_over()
-            self._writer.drain()
+            self._write_buffer()
 
     def close(self, summary: Mapping[str, Any]) -> None:
         if not self._fh.closed:
-            self._hand_over()
             try:
-                self._writer.close()
+                self._write_buffer()
             finally:
                 self._fh.close()
         with open(self.folder / "summary.json", "w", encoding="utf-8") as fh:
@@ -108,62 +106,26 @@ class RunLog:
             fh.write("\n")
 
 
-class _RowWriter:
-    """The thread that formats batches of rows (``%.9g`` per value) and writes them."""
+class RowFormatter:
+    """Rows of doubles → CSV lines, ``%.9g`` per value: the compiled formatter
+    (host/native/rowfmt.c), else Python's %-format (the same text)."""
 
-    def __init__(self, fh, ncols: int) -> None:  # noqa: ANN001
-        import queue
-        import threading
+    CHUNK_ROWS = 512  # formatted into one reused buffer, a chunk at a time
 
+    def __init__(self, ncols: int) -> None:
         from host import native
 
-        self._fh, self._ncols = fh, ncols
+        self._ncols = ncols
         self._mod = native.load()
         self._row_format = ",".join(["%.9g"] * ncols) + "\n"
-        # bounded: a writer that falls behind (a slow disk) holds the loop back, never grows memory
-        self._queue: "queue.Queue[array.array | None]" = queue.Queue(maxsize=32)
-        self._chunk_rows = 512  # formatted into one reused buffer, a chunk at a time
-        self._out = None if self._mod is None else self._mod.ffi.new("char[]", 32 * self._chunk_rows * ncols + 1)
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="run-log writer", daemon=True)
-        self._thread.start()
+        self._out = None if self._mod is None else self._mod.ffi.new("char[]", 32 * self.CHUNK_ROWS * ncols + 1)
 
-    def put(self, batch: array.array) -> None:
-        self._raise_if_failed()
-        self._queue.put(batch)
-
-    def drain(self) -> None:
-        self._queue.join()
-        self._raise_if_failed()
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-        self._raise_if_failed()
-
-    def _raise_if_failed(self) -> None:
-        if self._error is not None:
-            err, self._error = self._error, None
-            raise OSError(f"writing steps.csv failed: {err}") from err
-
-    def _run(self) -> None:
-        while True:
-            batch = self._queue.get()
-            try:
-                if batch is None:
-                    return
-                if self._error is None:
-                    k = self._chunk_rows * self._ncols
-                    for i in range(0, len(batch), k):
-                        self._fh.write(self.format(batch[i:i + k]))
-                    self._fh.flush()
-            except Exception as exc:  # noqa: BLE001 (reported to the loop's thread)
-                self._error = exc
-            finally:
-                self._queue.task_done()
+    def write(self, fh, batch: array.array) -> None:  # noqa: ANN001 (a binary file)
+        k = self.CHUNK_ROWS * self._ncols
+        for i in range(0, len(batch), k):
+            fh.write(self.format(batch[i:i + k]))
 
     def format(self, batch: array.array) -> bytes:
-        """The CSV lines of a batch: the compiled formatter, else Python's %-format (the same text)."""
         rows = len(batch) // self._ncols
         if self._mod is not None:
             ffi, lib = self._mod.ffi, self._mod.lib

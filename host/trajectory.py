@@ -18,9 +18,11 @@ import numpy as np
 
 @dataclass(slots=True)
 class ReferenceSample:
-    position_m: np.ndarray  # p_d = [x, y]
-    velocity_m_s: np.ndarray  # ṗ_d
-    acceleration_m_s2: np.ndarray  # p̈_d
+    """The reference at one instant; plain tuples of floats (it is made every control step)."""
+
+    position_m: tuple[float, float]  # p_d = [x, y]
+    velocity_m_s: tuple[float, float]  # ṗ_d
+    acceleration_m_s2: tuple[float, float]  # p̈_d
     heading_rad: float  # θ_d
     heading_rate_rad_s: float  # θ̇_d
     heading_accel_rad_s2: float  # θ̈_d
@@ -82,7 +84,7 @@ class Trajectory:
             rate = (dp[0] * ddp[1] - dp[1] * ddp[0]) / (dp[0] * dp[0] + dp[1] * dp[1])
             accel = self._heading_accel(t_s, rate)
         cx, cy = self._centre
-        return ReferenceSample(np.array((cx + p[0], cy + p[1])), np.array(dp), np.array(ddp), heading, rate, accel)
+        return ReferenceSample((cx + p[0], cy + p[1]), dp, ddp, heading, rate, accel)
 
     def _heading_accel(self, t_s: float, rate: float, h: float = 1e-4) -> float:
         if self.config.kind == "circle":
@@ -103,7 +105,7 @@ class Trajectory:
     def fits_in(self, half_width_m: float, half_height_m: float) -> bool:
         """True when the whole path lies inside a centred rectangle of the given half sizes."""
         t = np.linspace(0.0, 2 * np.pi / self.rate_rad_s, 721)
-        pts = np.array([self.sample(ti).position_m - self.centre for ti in t])
+        pts = np.array([self.sample(ti).position_m for ti in t]) - self.centre
         return bool(np.all(np.abs(pts[:, 0]) <= half_width_m) and np.all(np.abs(pts[:, 1]) <= half_height_m))
 
 

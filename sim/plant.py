@@ -92,6 +92,9 @@ class ShapedDisturbance:
         return (f, f, self.moment_nm * (f / a if a else 1.0))
 
 
+_POSES_PER_CALL = 64  # integration steps a plant_advance call reports at most
+
+
 class Plant:
     """Ground truth of the simulated robot."""
 
@@ -129,8 +132,9 @@ class Plant:
         self.native = self._native is not None
 
     def _compiled_step(self):
-        """(lib, params, state, torque) of the compiled step, or None (not built, or a
-        disturbance the C step does not know: those run in Python)."""
+        """(plant_advance, params, state, torque, time, poses, unpack) of the compiled step, or
+        None (not built, or a disturbance the C step does not know: those run in Python). The
+        C state buffer always holds ``_x`` (:meth:`_set_state`)."""
         from sim import native
 
         mod = native.load()
@@ -149,7 +153,9 @@ class Plant:
              p.motor_half_track_m) = self._motor
         if type(dist) is PaperDisturbance:
             p.paper_disturbance, p.dist_amplitude_n, p.dist_rate_rad_s = 1, dist.amplitude_n, dist.rate_rad_s
-        return mod.lib.plant_rk4_step, p, ffi.new("double[5]"), ffi.new("double[2]"), ffi.unpack
+        state = ffi.new("double[5]", self._x)
+        return (mod.lib.plant_advance, p, state, ffi.new("double[2]"), ffi.new("double[1]"),
+                ffi.new(f"double[{4 * _POSES_PER_CALL}]"), ffi.unpack)
 
     # ------------------------------------------------------------------ state
     @property
@@ -160,7 +166,7 @@ class Plant:
     @q.setter
     def q(self, value: np.ndarray) -> None:
         x, y, th = (float(v) for v in value)
-        self._x = (x, y, th, self._x[3], self._x[4])
+        self._set_state((x, y, th, self._x[3], self._x[4]))
 
     @property
     def nu(self) -> np.ndarray:
@@ -170,7 +176,12 @@ class Plant:
     @nu.setter
     def nu(self, value: np.ndarray) -> None:
         v, w = (float(u) for u in value)
-        self._x = (*self._x[:3], v, w)
+        self._set_state((*self._x[:3], v, w))
+
+    def _set_state(self, x: tuple[float, float, float, float, float]) -> None:
+        self._x = x
+        if self._native is not None:
+            self._native[2][0:5] = x
 
     def state(self) -> tuple[float, float, float, float, float]:
         """(x, y, θ, v, ω) as floats: what the loop's state feedback reads each step."""
@@ -231,22 +242,17 @@ class Plant:
             self._last_torque = self._wheel_torque(dr, dl, self._x[3], self._x[4])
             return
         hist, max_step, stable = self._history, self.max_step_s, self.stable_step_s
-        if self._native is not None:
-            step, params, state, torque, unpack = self._native
-            state[0:5] = self._x
+        if self._native is not None:  # the same loop in C (plant_advance), one call
+            advance, params, state, torque, t_io, poses, unpack = self._native
+            t_io[0] = t
             while t < t_to_s - 1e-12:
-                h = min(max_step, t_to_s - t)
-                n = max(1, math.ceil(h / stable - 1e-9))
-                hs = h / n
-                step(params, state, t, hs, dr, dl, torque)
-                tau = (torque[0], torque[1])  # the torques at the step's start
-                for i in range(1, n):
-                    step(params, state, t + i * hs, hs, dr, dl, torque)
-                t += h
-                x = unpack(state, 5)
-                hist.append((t, (x[0], x[1], x[2])))
-            self._x = tuple(x)
-            self._last_torque = tau
+                k = advance(params, state, t_io, t_to_s, max_step, stable, dr, dl, torque, poses, _POSES_PER_CALL)
+                p = unpack(poses, 4 * k)
+                for i in range(0, 4 * k, 4):
+                    hist.append((p[i], (p[i + 1], p[i + 2], p[i + 3])))
+                t = t_io[0]
+            self._x = tuple(unpack(state, 5))
+            self._last_torque = (torque[0], torque[1])
         else:
             x = self._x
             while t < t_to_s - 1e-12:
@@ -313,4 +319,4 @@ class Plant:
             w = (t_s - t0) / (t1 - t0)
             # θ is unwrapped in the integrator: safe to interpolate
             q = tuple(a + w * (b - a) for a, b in zip(q0, q1))
-        return Pose2D(float(q[0]), float(q[1]), float(q[2]))
+        return Pose2D(q[0], q[1], q[2])

@@ -29,16 +29,17 @@ def test_the_compiled_helpers_are_built():
 def test_compiled_plant_step_equals_the_python_step(profile, disturbance, step_s):
     """Torque drive with the paper's disturbance, and the DC motor (8-bit PWM rounding, dead band,
     back-EMF) with friction: random duties (beyond ±1, to exercise the clamp), random advance
-    lengths (several sub-steps and partial ones)."""
+    lengths (several sub-steps and partial ones, and a few longer than one plant_advance call
+    reports)."""
     prof = load_profile(profile)
     fast = Plant(prof, np.array([1.0, 0.0, 0.3]), np.array([0.2, -0.5]), disturbance, step_s, native=True)
     ref = Plant(prof, np.array([1.0, 0.0, 0.3]), np.array([0.2, -0.5]), disturbance, step_s, native=False)
     assert fast.native and not ref.native
     rng = random.Random(3)
     t = 0.0
-    for _ in range(1500):
+    for i in range(1500):
         duty = (rng.uniform(-1.3, 1.3), rng.uniform(-1.3, 1.3))
-        t += rng.choice((step_s, step_s / 3, 2.5 * step_s))
+        t += rng.choice((step_s, step_s / 3, 2.5 * step_s)) if i % 300 else 70.5 * step_s
         fast.advance(t, duty)
         ref.advance(t, duty)
         assert fast.state() == pytest.approx(ref.state(), abs=1e-12, rel=0)
@@ -60,30 +61,25 @@ SPECIAL = [0.0, -0.0, 1.0, -1.0, math.nan, -math.nan, math.inf, -math.inf, 1e-30
 
 
 def test_compiled_row_formatter_writes_what_python_writes():
-    from host.runlog import STEP_COLUMNS, _RowWriter
+    from host.runlog import STEP_COLUMNS, RowFormatter
 
-    class Sink:
-        def write(self, b):  # noqa: ANN001
-            pass
-
-        def flush(self):
-            pass
-
-    writer = _RowWriter(Sink(), len(STEP_COLUMNS))
-    try:
-        assert writer._mod is not None
-        rng = random.Random(5)
-        values = SPECIAL + [rng.uniform(-1e3, 1e3) for _ in range(500)] + \
-            [math.ldexp(rng.random(), rng.randint(-1070, 1020)) * rng.choice((1, -1)) for _ in range(2000)]
-        while len(values) % len(STEP_COLUMNS):
-            values.append(rng.gauss(0, 1))
-        batch = array.array("d", values)
-        compiled = writer.format(batch)
-        writer._mod = None
-        assert compiled == writer.format(batch)
-        assert compiled.count(b"\n") == len(values) // len(STEP_COLUMNS)
-    finally:
-        writer.close()
+    formatter = RowFormatter(len(STEP_COLUMNS))
+    assert formatter._mod is not None
+    rng = random.Random(5)
+    values = SPECIAL + [rng.uniform(-1e3, 1e3) for _ in range(500)] + \
+        [math.ldexp(rng.random(), rng.randint(-1070, 1020)) * rng.choice((1, -1)) for _ in range(2000)] + \
+        [rng.gauss(0, 1) * 10.0 ** rng.randint(-20, 30) for _ in range(2000)] + \
+        [float(rng.randint(-10**10, 10**10)) for _ in range(500)] + [k * 0.001 for k in range(2000)]
+    # near-ties of the 9-digit rounding: 10 significant digits ending in 5 (the fast path hands
+    # these to snprintf; a wrong tie rule shows here)
+    values += [float(f"{rng.randint(10**8, 10**9 - 1) * 10 + 5}e{rng.randint(-25, 25)}") for _ in range(3000)]
+    while len(values) % len(STEP_COLUMNS):
+        values.append(rng.gauss(0, 1))
+    batch = array.array("d", values)
+    compiled = formatter.format(batch)
+    formatter._mod = None
+    assert compiled == formatter.format(batch)
+    assert compiled.count(b"\n") == len(values) // len(STEP_COLUMNS)
 
 
 def _random_session(seed: int):

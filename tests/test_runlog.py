@@ -1,11 +1,10 @@
-"""The run log: every row written, in order, as ``%.9g`` text; handed to the writer thread as the
-run goes (nothing older than the flush interval is left in memory), whatever the batch sizes."""
+"""The run log: every row written, in order, as ``%.9g`` text; written as the run goes (nothing
+older than the flush interval is left in memory), whatever the batch sizes."""
 
 from __future__ import annotations
 
 import math
 import random
-import time
 
 import numpy as np
 import pytest
@@ -30,7 +29,7 @@ def test_every_row_reaches_the_file_in_order(tmp_path, monkeypatch, compiled):
     monkeypatch.setattr(runlog.time, "monotonic", clock)
     monkeypatch.setattr(RunLog, "MAX_BATCH_ROWS", 97)  # batches cut by size and by time, both
     log = RunLog(tmp_path / "run", {"a": 1})
-    assert (log._writer._mod is not None) is compiled
+    assert (log._formatter._mod is not None) is compiled
     rng = random.Random(1)
     rows = []
     for k in range(5000):
@@ -47,8 +46,8 @@ def test_every_row_reaches_the_file_in_order(tmp_path, monkeypatch, compiled):
 
 
 def test_rows_are_written_after_the_flush_interval_without_a_flush(tmp_path, monkeypatch):
-    """Nothing older than 0.25 s stays in memory: a step after the interval hands the batch over
-    and the writer writes and flushes it (waited for here, never called)."""
+    """Nothing older than 0.25 s stays in memory: a step after the interval writes the batch to
+    the file (flush never called)."""
     clock = FakeMonotonic()
     monkeypatch.setattr(runlog.time, "monotonic", clock)
     log = RunLog(tmp_path / "run", {})
@@ -60,22 +59,22 @@ def test_rows_are_written_after_the_flush_interval_without_a_flush(tmp_path, mon
     assert path.read_text() == header  # within the interval: buffered
     clock.t += RunLog.FLUSH_S + 0.01
     log.step([10.0] * len(STEP_COLUMNS))
-    for _ in range(200):  # the writer thread: give it up to 2 s
-        if path.read_text().count("\n") == 12:
-            break
-        time.sleep(0.01)
-    assert path.read_text().count("\n") == 12  # header + 11 rows, flushed by the writer
+    assert path.read_text().count("\n") == 12  # header + 11 rows, on disk
     log.close({})
 
 
 def test_a_write_error_is_reported_not_lost(tmp_path, monkeypatch):
     log = RunLog(tmp_path / "run", {})
 
-    def broken(data):  # noqa: ANN001
-        raise OSError("No space left on device")
+    class FullDisk:
+        closed = False
 
-    monkeypatch.setattr(log._writer._fh, "write", broken)
+        def write(self, data):  # noqa: ANN001
+            raise OSError("No space left on device")
+
+    real = log._fh
+    monkeypatch.setattr(log, "_fh", FullDisk())
     log.step([1.0] * len(STEP_COLUMNS))
     with pytest.raises(OSError, match="No space left"):
         log.flush()
-    log._fh.close()
+    real.close()

@@ -12,8 +12,8 @@ def test_derivatives_match_finite_differences(kind):
     h = 1e-5
     for t in np.linspace(0.1, 10.0, 17):
         a, b, c = traj.sample(t - h), traj.sample(t), traj.sample(t + h)
-        np.testing.assert_allclose(b.velocity_m_s, (c.position_m - a.position_m) / (2 * h), atol=1e-6)
-        np.testing.assert_allclose(b.acceleration_m_s2, (c.velocity_m_s - a.velocity_m_s) / (2 * h), atol=1e-5)
+        np.testing.assert_allclose(b.velocity_m_s, (np.subtract(c.position_m, a.position_m)) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(b.acceleration_m_s2, (np.subtract(c.velocity_m_s, a.velocity_m_s)) / (2 * h), atol=1e-5)
         dth = np.angle(np.exp(1j * (c.heading_rad - a.heading_rad))) / (2 * h)
         assert b.heading_rate_rad_s == pytest.approx(dth, abs=1e-5)
 
@@ -32,7 +32,7 @@ def test_feasible_references_head_along_the_path(kind):
     assert traj.feasible
     for t in np.linspace(0, 12, 25):
         s = traj.sample(t)
-        direction = s.velocity_m_s / np.linalg.norm(s.velocity_m_s)
+        direction = np.asarray(s.velocity_m_s) / np.linalg.norm(s.velocity_m_s)
         np.testing.assert_allclose(direction, [np.cos(s.heading_rad), np.sin(s.heading_rad)], atol=1e-9)
 
 

@@ -2,34 +2,38 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
-
-import numpy as np
 
 from host.trajectory import ReferenceSample
 
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
 
-@dataclass(frozen=True)
+
+# Plain tuples of floats, not numpy arrays: these are made every control step, where numpy's
+# per-call cost on 2- and 3-vectors would be most of the step (``host bench control``). A law
+# that wants matrices makes them (``np.asarray``).
+@dataclass(slots=True)
 class ControlInput:
     """The estimator's view of the robot at one control instant."""
 
     t_s: float
-    q: np.ndarray  # [x, y, θ] of point C
-    nu: np.ndarray  # [v, ω]
-    q_dot: np.ndarray  # q̇ = S(q) ν
-    q_ddot_prev: np.ndarray  # q̈ over the last control period (for TDE, eq. (11))
+    q: Vec3  # [x, y, θ] of point C
+    nu: Vec2  # [v, ω]
+    q_dot: Vec3  # q̇ = S(q) ν
+    q_ddot_prev: Vec3  # q̈ over the last control period (for TDE, eq. (11))
     reference: ReferenceSample
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControlOutput:
-    """A torque request (TDE laws) or a wheel-speed request (kinematic law)."""
+    """A torque request (TDE laws) or a wheel-speed request (kinematic law); (right, left)."""
 
-    torque_nm: np.ndarray | None  # [τ_r, τ_l] before the actuator's limits
-    wheel_speed_rad_s: np.ndarray | None = None  # [ω_r, ω_l]
-    sliding_variable: np.ndarray = field(default_factory=lambda: np.zeros(2))  # s, eq. (8)
-    switching_gain: np.ndarray = field(default_factory=lambda: np.zeros(2))  # K̂, eq. (16)
+    torque_nm: Vec2 | None  # [τ_r, τ_l] before the actuator's limits
+    wheel_speed_rad_s: Vec2 | None = None  # [ω_r, ω_l]
+    sliding_variable: tuple[float, ...] = (0.0, 0.0)  # s, eq. (8): one per controlled axis
+    switching_gain: tuple[float, ...] = (0.0, 0.0)  # K̂, eq. (16)
 
 
 class Controller(Protocol):
@@ -38,7 +42,7 @@ class Controller(Protocol):
     def step(self, x: ControlInput) -> ControlOutput:
         """The command for this instant."""
 
-    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+    def applied(self, torque_nm: Vec2, saturated: bool) -> None:
         """The torque the actuator really applies for this command (after limits).
 
         TDE uses it as U(t − L) (using the request instead would wind the estimate up

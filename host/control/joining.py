@@ -14,9 +14,7 @@ A fresh controller (after a hold) joins again from where the robot then is.
 
 from __future__ import annotations
 
-import numpy as np
-
-from host.control.base import ControlInput, ControlOutput, Controller
+from host.control.base import ControlInput, ControlOutput, Controller, Vec2
 from host.trajectory import ReferenceSample
 
 
@@ -48,12 +46,12 @@ class JoiningController:
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
-        px, py = float(ref.position_m[0]), float(ref.position_m[1])
-        vx, vy = float(ref.velocity_m_s[0]), float(ref.velocity_m_s[1])
+        px, py = ref.position_m
+        vx, vy = ref.velocity_m_s
         if self._t0 is None:
             self._t0 = x.t_s
-            self._a = (float(x.q[0]) - px, float(x.q[1]) - py)
-            self._b = (float(x.q_dot[0]) - vx, float(x.q_dot[1]) - vy)
+            self._a = (x.q[0] - px, x.q[1] - py)
+            self._b = (x.q_dot[0] - vx, x.q_dot[1] - vy)
         tau = x.t_s - self._t0
         if tau < self.join_s:
             T = self.join_s
@@ -62,13 +60,12 @@ class JoiningController:
             (ax, ay), (bx, by) = self._a, self._b
             ox, oy = ax + bx * tau, ay + by * tau  # the offset's line, a + b t
             ref = ReferenceSample(
-                np.array([px + w * ox, py + w * oy]),
-                np.array([vx + dw * ox + w * bx, vy + dw * oy + w * by]),
-                np.array([float(ref.acceleration_m_s2[0]) + ddw * ox + 2 * dw * bx,
-                          float(ref.acceleration_m_s2[1]) + ddw * oy + 2 * dw * by]),
+                (px + w * ox, py + w * oy),
+                (vx + dw * ox + w * bx, vy + dw * oy + w * by),
+                (ref.acceleration_m_s2[0] + ddw * ox + 2 * dw * bx, ref.acceleration_m_s2[1] + ddw * oy + 2 * dw * by),
                 ref.heading_rad, ref.heading_rate_rad_s, ref.heading_accel_rad_s2)
             x = ControlInput(x.t_s, x.q, x.nu, x.q_dot, x.q_ddot_prev, ref)
         return self.inner.step(x)
 
-    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+    def applied(self, torque_nm: Vec2, saturated: bool) -> None:
         self.inner.applied(torque_nm, saturated)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.control.base import ControlInput, ControlOutput
+from host.control.base import ControlInput, ControlOutput, Vec2
 from host.model import RobotGeometry, point_jacobian, wheel_speeds
 
 
@@ -43,24 +43,24 @@ class KinematicController:
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
-        e = ref.position_m - x.q[:2]
-        p_dot_cmd = ref.velocity_m_s + np.asarray(self.gains.k_position) * e
+        e = np.asarray(ref.position_m) - np.asarray(x.q[:2])
+        p_dot_cmd = np.asarray(ref.velocity_m_s) + np.asarray(self.gains.k_position) * e
         nu = np.linalg.solve(point_jacobian(float(x.q[2]), self.geometry.com_offset_m), p_dot_cmd)
         nu = np.array([np.clip(nu[0], -self.gains.max_speed_m_s, self.gains.max_speed_m_s),
                        np.clip(nu[1], -self.gains.max_yaw_rate_rad_s, self.gains.max_yaw_rate_rad_s)])
         w_cmd = wheel_speeds(nu, self.geometry)
         g = self.gains
         if g.speed_loop_gain_nm_s <= 0:
-            return ControlOutput(None, w_cmd, np.zeros(2), np.zeros(2))
+            return ControlOutput(None, (float(w_cmd[0]), float(w_cmd[1])))
         w_hat = wheel_speeds(x.nu, self.geometry)
         dt = 0.0 if self._t_prev is None else x.t_s - self._t_prev
         self._t_prev = x.t_s
         err = [float(w_cmd[0] - w_hat[0]), float(w_cmd[1] - w_hat[1])]
         if not self._saturated:  # conditional integration: no wind-up against the limit
             self._speed_integral = [i + e * dt for i, e in zip(self._speed_integral, err)]
-        torque = np.array([g.speed_loop_gain_nm_s * e + g.speed_loop_integral_nm_per_rad * i
-                           for e, i in zip(err, self._speed_integral)])
-        return ControlOutput(torque, None, np.zeros(2), np.zeros(2))
+        tau_r, tau_l = [g.speed_loop_gain_nm_s * e + g.speed_loop_integral_nm_per_rad * i
+                        for e, i in zip(err, self._speed_integral)]
+        return ControlOutput((tau_r, tau_l))
 
-    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
+    def applied(self, torque_nm: Vec2, saturated: bool) -> None:
         self._saturated = saturated

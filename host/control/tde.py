@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.control.adaptive_gain import AdaptiveGainConfig, AdaptiveSwitchingGain
-from host.control.base import ControlInput, ControlOutput
+from host.control.base import ControlInput, ControlOutput, Vec2
 from host.model import RobotGeometry, input_matrix, reduced_input_matrix, wrap_angle
 
 
@@ -185,36 +185,36 @@ class TdeOutputController:
         self.b_nu = reduced_input_matrix(geometry)  # SᵀB = (1/r)[[1, 1], [L, −L]]
         self.law = TdeSlidingLaw(gains, [0, 1], period_s, adaptive)
         self._model_accel_prev = [0.0, 0.0]  # Ḡ(t−L) u(t−L): the nominal model's ÿ
-        self.tde_estimate = np.zeros(2)  # ĥ of the last step (for tests and logs)
+        self.tde_estimate = [0.0, 0.0]  # ĥ of the last step (for tests and logs)
         self._h_alpha = period_s / (gains.tde_filter_s + period_s) if gains.tde_filter_s > 0 else 1.0
         self._h_filtered = [0.0, 0.0]
         self._theta = 0.0
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
-        px, py, theta = x.q.tolist()
-        vx, vy, _ = x.q_dot.tolist()
-        ax, ay, _ = x.q_ddot_prev.tolist()
-        (rx, ry), (rvx, rvy) = ref.position_m.tolist(), ref.velocity_m_s.tolist()
+        px, py, theta = x.q
+        vx, vy, _ = x.q_dot
+        ax, ay, _ = x.q_ddot_prev
+        (rx, ry), (rvx, rvy) = ref.position_m, ref.velocity_m_s
         self._theta = theta
         e, e_dot = [rx - px, ry - py], [rvx - vx, rvy - vy]
         h_hat = [ax - self._model_accel_prev[0], ay - self._model_accel_prev[1]]  # eq. (11)
         if self._h_alpha < 1.0:  # low-passed ĥ: the measured ÿ is a difference of noisy velocities
             hf, k = self._h_filtered, self._h_alpha
             h_hat = self._h_filtered = [hf[0] + k * (h_hat[0] - hf[0]), hf[1] + k * (h_hat[1] - hf[1])]
-        self.tde_estimate = np.array(h_hat)
-        a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2.tolist(), h_hat)
+        self.tde_estimate = h_hat
+        a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
         # u = Ḡ⁻¹ a = M̄_ν J(θ)⁻¹ a, with J⁻¹ a = [c a₀ + s a₁, (c a₁ − s a₀)/d]
         c, sn = math.cos(theta), math.sin(theta)
         force = self._m_v * (c * a[0] + sn * a[1])
         moment = self._m_w * (c * a[1] - sn * a[0]) / self.d_m
         # τ = (SᵀB)⁻¹ u = (r/2) [F + M/L, F − M/L]
         r, half_track = self.geometry.wheel_radius_m, self.geometry.half_track_m
-        torque = np.array([0.5 * r * (force + moment / half_track), 0.5 * r * (force - moment / half_track)])
-        return ControlOutput(torque, None, np.array(s), np.array(k_hat))
+        torque = (0.5 * r * (force + moment / half_track), 0.5 * r * (force - moment / half_track))
+        return ControlOutput(torque, None, tuple(s), tuple(k_hat))
 
-    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
-        tau_r, tau_l = float(torque_nm[0]), float(torque_nm[1])
+    def applied(self, torque_nm: Vec2, saturated: bool) -> None:
+        tau_r, tau_l = torque_nm
         r, half_track, d = self.geometry.wheel_radius_m, self.geometry.half_track_m, self.d_m
         # ÿ the nominal model expects from u = SᵀB τ: J(θ) M̄_ν⁻¹ u
         v_dot = (tau_r + tau_l) / r / self._m_v
@@ -238,18 +238,18 @@ class LiteralController:
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
         q_d = np.array([*ref.position_m, ref.heading_rad])
-        e = q_d - x.q
+        e = q_d - np.asarray(x.q)
         e[2] = float(wrap_angle(e[2]))
-        e_dot = np.array([*ref.velocity_m_s, ref.heading_rate_rad_s]) - x.q_dot
+        e_dot = np.array([*ref.velocity_m_s, ref.heading_rate_rad_s]) - np.asarray(x.q_dot)
         accel_ref = np.array([*ref.acceleration_m_s2, ref.heading_accel_rad_s2])
-        h_hat = x.q_ddot_prev - np.linalg.solve(self.m_bar, self._u_prev)  # eq. (11)
+        h_hat = np.asarray(x.q_ddot_prev) - np.linalg.solve(self.m_bar, self._u_prev)  # eq. (11)
         a, s, k_hat = self.law.acceleration_command(e.tolist(), e_dot.tolist(), accel_ref.tolist(), h_hat.tolist())
         big_u = self.m_bar @ np.array(a)  # eq. (15)
         b = input_matrix(float(x.q[2]), self.geometry)
-        torque = np.linalg.lstsq(b, big_u, rcond=None)[0]  # B⁺ U
+        tau_r, tau_l = np.linalg.lstsq(b, big_u, rcond=None)[0].tolist()  # B⁺ U
         self._theta = float(x.q[2])
-        return ControlOutput(torque, None, np.array(s), np.array(k_hat))
+        return ControlOutput((tau_r, tau_l), None, tuple(s), tuple(k_hat))
 
-    def applied(self, torque_nm: np.ndarray, saturated: bool) -> None:
-        self._u_prev = input_matrix(self._theta, self.geometry) @ torque_nm
+    def applied(self, torque_nm: Vec2, saturated: bool) -> None:
+        self._u_prev = input_matrix(self._theta, self.geometry) @ np.asarray(torque_nm, float)
         self.law.saturated = saturated

@@ -32,6 +32,8 @@ typedef struct {
 } plant_params_t;
 void plant_rk4_step(const plant_params_t *p, double *state, double t, double h, double duty_r, double duty_l,
                     double *tau_out);
+int plant_advance(const plant_params_t *p, double *state, double *t_io, double t_to, double max_step_s,
+                  double stable_step_s, double duty_r, double duty_l, double *tau_out, double *poses, int max_poses);
 
 typedef struct { int16_t applied[2]; uint8_t state; ...; } fw_core_t;
 typedef struct { fw_core_t core; uint32_t lost_bytes; ...; } fwsim_t;

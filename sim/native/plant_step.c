@@ -93,3 +93,26 @@ void plant_rk4_step(const plant_params_t *p, double *state, double t, double h, 
     state[3] = v + h / 6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
     state[4] = w + h / 6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
 }
+
+int plant_advance(const plant_params_t *p, double *state, double *t_io, double t_to, double max_step_s,
+                  double stable_step_s, double duty_r, double duty_l, double *tau_out, double *poses, int max_poses)
+{
+    double t = *t_io, h, hs, sub_steps, tau[2];
+    int k = 0, n, i;
+    while (t < t_to - 1e-12 && k < max_poses) {
+        h = t_to - t < max_step_s ? t_to - t : max_step_s;
+        sub_steps = ceil(h / stable_step_s - 1e-9);
+        n = sub_steps > 1.0 ? (int)sub_steps : 1;
+        hs = h / n;
+        plant_rk4_step(p, state, t, hs, duty_r, duty_l, tau_out); /* the torques at the step's start */
+        for (i = 1; i < n; i++) plant_rk4_step(p, state, t + i * hs, hs, duty_r, duty_l, tau);
+        t += h;
+        poses[4 * k] = t;
+        poses[4 * k + 1] = state[0];
+        poses[4 * k + 2] = state[1];
+        poses[4 * k + 3] = state[2];
+        k++;
+    }
+    *t_io = t;
+    return k;
+}

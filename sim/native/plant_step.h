@@ -15,4 +15,12 @@ typedef struct {
  * the wheel torques at the start of the step. */
 void plant_rk4_step(const plant_params_t *p, double *state, double t, double h, double duty_r, double duty_l,
                     double *tau_out);
+
+/* Plant.advance of sim/plant.py (the same arithmetic): from *t_io towards t_to with the duty held,
+ * steps of at most max_step_s [s], each cut into max(1, ceil(h / stable_step_s - 1e-9)) RK4 sub-steps.
+ * After each step (t, x, y, theta) goes to poses (4 doubles a step, at most max_poses steps); tau_out
+ * gets the torques at the start of the last step [N m]. Returns the steps taken and leaves *t_io at
+ * the time reached (before t_to only when poses is full: call again). */
+int plant_advance(const plant_params_t *p, double *state, double *t_io, double t_to, double max_step_s,
+                  double stable_step_s, double duty_r, double duty_l, double *tau_out, double *poses, int max_poses);
 #endif
