@@ -280,6 +280,7 @@ class MarkerRenderer:
         self._dz = rays[:, 2].reshape(h, w)
         self._dx32, self._dy32, self._dz32 = (a.astype(np.float32) for a in (self._dx, self._dy, self._dz))
         self._c = cam._c.copy()
+        self._plane_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._gain = self._lighting_gain()
         self._clean_bg = self._render_background()  # float32 H×W×3, lit, no noise
         rng = np.random.default_rng([self.seed, 0x5EED])
@@ -290,15 +291,25 @@ class MarkerRenderer:
         self._bg_pool = [self._finish(self._clean_bg, rng) for _ in range(max(1, config.background_pool))]
         self._rect_cache: dict[float, float] = {}
         self._foot_cache: dict[tuple[int, int, float], float] = {}
+        self._painter = _CompiledPainter.load(self)  # None: the numpy painting below
 
     # -- static parts ----------------------------------------------------------------
     def _plane(self, z_m: float, sl: tuple[slice, slice] = (slice(None), slice(None))) -> tuple[np.ndarray, np.ndarray]:
         if sl == (slice(None), slice(None)):  # the whole frame (set-up): full precision
             s = (z_m - self._c[2]) / self._dz
             return self._c[0] + s * self._dx, self._c[1] + s * self._dy
-        # per-frame ROIs in float32: half the memory traffic; 1e-7 m is far below a pixel
-        s = np.float32(z_m - self._c[2]) / self._dz32[sl]
-        return np.float32(self._c[0]) + s * self._dx32[sl], np.float32(self._c[1]) + s * self._dy32[sl]
+        x, y = self._plane_f32(z_m)
+        return x[sl], y[sl]
+
+    def _plane_f32(self, z_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """The floor-frame point of every pixel on the plane z, in float32 (half the memory traffic
+        of float64; 1e-7 m is far below a pixel), computed once per height: per-frame ROIs slice it."""
+        plane = self._plane_cache.get(z_m)
+        if plane is None:
+            s = np.float32(z_m - self._c[2]) / self._dz32
+            plane = self._plane_cache[z_m] = (np.float32(self._c[0]) + s * self._dx32,
+                                               np.float32(self._c[1]) + s * self._dy32)
+        return plane
 
     def _lighting_gain(self) -> np.ndarray:
         li = self.config.lighting
@@ -414,11 +425,28 @@ class MarkerRenderer:
         around the disc: the per-pixel work is what bounds the frame rate.
         """
         u0, v0, u1, v1 = roi
+        foot = self._footprint_m((u0 + u1) / 2, (v0 + v1) / 2, robot.height_m)
+        mid = poses[len(poses) // 2]
+        # disc centres for every sub-pose, projected in one call
+        centres = [[(p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad))
+                    for p in poses] for patch in robot.patches]
+        pts = [[cx, cy, robot.height_m] for disc in centres for cx, cy in disc]
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
+        h, w = v1 - v0, u1 - u0
+        boxes = []
+        for i, patch in enumerate(robot.patches):
+            r_px = patch.radius_m / foot + 3.0
+            bu0 = max(0, int(math.floor(uv[i, :, 0].min() - r_px)) - u0)
+            bv0 = max(0, int(math.floor(uv[i, :, 1].min() - r_px)) - v0)
+            bu1 = min(w, int(math.ceil(uv[i, :, 0].max() + r_px)) + 1 - u0)
+            bv1 = min(h, int(math.ceil(uv[i, :, 1].max() + r_px)) + 1 - v0)
+            boxes.append((bu0, bv0, bu1, bv1) if bu1 > bu0 and bv1 > bv0 else None)
+        if self._painter is not None:
+            self._painter.paint(img, roi, robot, mid, foot, centres, boxes)
+            return
         sl = (slice(v0, v1), slice(u0, u1))
         x, y = self._plane(robot.height_m, sl)
         gain = self._gain[sl]
-        foot = self._footprint_m((u0 + u1) / 2, (v0 + v1) / 2, robot.height_m)
-        mid = poses[len(poses) // 2]
         if robot.plate is not None:
             c, s = math.cos(mid.theta_rad), math.sin(mid.theta_rad)
             dx, dy = x - mid.x_m, y - mid.y_m
@@ -426,28 +454,14 @@ class MarkerRenderer:
                 robot.plate.width_m / 2 - np.abs(-s * dx + c * dy), foot
             )
             self._composite(img, gain, cov, robot.plate.bgr)
-        # disc centres for every sub-pose, projected in one call
-        pts = [
-            [p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad), robot.height_m]
-            for patch in robot.patches
-            for p in poses
-        ]
-        uv = self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
-        h, w = v1 - v0, u1 - u0
-        for i, patch in enumerate(robot.patches):
-            r_px = patch.radius_m / foot + 3.0
-            bu0 = max(0, int(math.floor(uv[i, :, 0].min() - r_px)) - u0)
-            bv0 = max(0, int(math.floor(uv[i, :, 1].min() - r_px)) - v0)
-            bu1 = min(w, int(math.ceil(uv[i, :, 0].max() + r_px)) + 1 - u0)
-            bv1 = min(h, int(math.ceil(uv[i, :, 1].max() + r_px)) + 1 - v0)
-            if bu1 <= bu0 or bv1 <= bv0:
+        for patch, disc, box in zip(robot.patches, centres, boxes):
+            if box is None:
                 continue
+            bu0, bv0, bu1, bv1 = box
             bs = (slice(bv0, bv1), slice(bu0, bu1))
             xb, yb = x[bs], y[bs]
             cov = None
-            for p in poses:
-                cx = p.x_m + patch.offset_m * math.cos(p.theta_rad)
-                cy = p.y_m + patch.offset_m * math.sin(p.theta_rad)
+            for cx, cy in disc:
                 k = _ramp(patch.radius_m - np.hypot(xb - cx, yb - cy), foot)
                 cov = k if cov is None else cov + k
             # Averaging coverage over the exposure is exact for a layer over a static
@@ -540,6 +554,64 @@ class MarkerRenderer:
             patch += occ * lit
         if self.config.blur_sigma_px > 0:
             cv2.GaussianBlur(patch, (0, 0), self.config.blur_sigma_px, dst=patch)
+
+
+class _CompiledPainter:
+    """MarkerRenderer's plate and disc painting through sim/native/paint.c: the same float32
+    operations in the same order as the numpy code (the same pixels, tests/test_native.py),
+    one pass per layer instead of a dozen numpy calls per disc and sub-pose."""
+
+    def __init__(self, renderer: "MarkerRenderer", mod) -> None:  # noqa: ANN001 (the cffi module)
+        self._ffi, self._lib = mod.ffi, mod.lib
+        ffi = self._ffi
+        self._renderer = renderer
+        self._view = ffi.new("paint_view_t *")
+        self._view.frame_w = renderer.width_px
+        self._view.gain = self._pointer(renderer._gain)
+        self._planes: dict[float, tuple] = {}  # height → (plane_x, plane_y) pointers
+        self._plate = ffi.new("paint_plate_t *")
+        self._disc = ffi.new("paint_disc_t *")
+
+    def _pointer(self, a: np.ndarray):  # noqa: ANN202 (a cffi pointer into the array's memory)
+        assert a.dtype == np.float32 and a.flags.c_contiguous
+        return self._ffi.cast("const float *", self._ffi.from_buffer(a))
+
+    @staticmethod
+    def load(renderer: "MarkerRenderer") -> "_CompiledPainter | None":
+        from sim import native
+
+        mod = native.load()
+        return None if mod is None else _CompiledPainter(renderer, mod)
+
+    def paint(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, mid: Pose2D,
+              foot: float, centres: list[list[tuple[float, float]]], boxes: list) -> None:  # noqa: ANN001
+        assert img.dtype == np.float32 and img.flags.c_contiguous
+        ffi, lib, v = self._ffi, self._lib, self._view
+        u0, v0, u1, v1 = roi
+        v.h, v.w, v.u0, v.v0 = v1 - v0, u1 - u0, u0, v0
+        plane = self._planes.get(robot.height_m)
+        if plane is None:  # the renderer's cached arrays stay alive as long as it does
+            plane = self._planes[robot.height_m] = tuple(self._pointer(a) for a in self._renderer._plane_f32(robot.height_m))
+        v.plane_x, v.plane_y = plane
+        v.inv_foot = 1.0 / foot  # cffi rounds each double to the field's float, as numpy does
+        out = ffi.cast("float *", ffi.from_buffer(img))
+        plate = robot.plate
+        if plate is not None:
+            p = self._plate
+            c, s = math.cos(mid.theta_rad), math.sin(mid.theta_rad)
+            p.mid_x, p.mid_y, p.cos_t, p.sin_t, p.minus_sin_t = mid.x_m, mid.y_m, c, s, -s
+            p.half_length, p.half_width = plate.length_m / 2, plate.width_m / 2
+            p.bgr = plate.bgr
+            lib.paint_plate(v, out, p)
+        d = self._disc
+        for patch, disc, box in zip(robot.patches, centres, boxes):
+            if box is None:
+                continue
+            d.bu0, d.bv0, d.bu1, d.bv1 = box
+            d.radius, d.bgr = patch.radius_m, patch.bgr
+            xs = ffi.new("float[]", [cx for cx, _ in disc])
+            ys = ffi.new("float[]", [cy for _, cy in disc])
+            lib.paint_disc(v, out, d, xs, ys, len(disc))
 
 
 # ------------------------------------------------------------------------ the camera

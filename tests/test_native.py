@@ -82,6 +82,40 @@ def test_compiled_row_formatter_writes_what_python_writes():
     assert compiled.count(b"\n") == len(values) // len(STEP_COLUMNS)
 
 
+def test_compiled_painting_paints_the_same_pixels_as_numpy():
+    """The software camera's plate and discs (sim/native/paint.c) against the numpy painting:
+    the float32 ROI bit for bit, at random poses, with and without motion smear, the robot
+    partly out of the frame too (clipped ROIs and disc boxes)."""
+    from host.interfaces import Pose2D
+    from sim.camera import MarkerRenderer, load_software_camera_config
+
+    cfg = load_software_camera_config()
+    renderer = MarkerRenderer(cfg, seed=4)
+    painter = renderer._painter
+    assert painter is not None
+    robot = cfg.markers.robots[0]
+    rng = random.Random(7)
+    painted = 0
+    for k in range(120):
+        x, y, th = rng.uniform(-0.9, 0.9), rng.uniform(-0.6, 0.6), rng.uniform(-4.0, 4.0)
+        vx, vy, w = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-6, 6)) if k % 2 else (0.0, 0.0, 0.0)
+        poses = [Pose2D(x + vx * t, y + vy * t, th + w * t) for t in (-0.005, 0.0, 0.005)]
+        roi = renderer._roi(robot, poses)
+        if roi is None:
+            continue
+        u0, v0, u1, v1 = roi
+        out = []
+        for p in (painter, None):
+            renderer._painter = p
+            patch = renderer._clean_bg[v0:v1, u0:u1].copy()
+            renderer._paint_robot(patch, roi, robot, poses)
+            out.append(patch)
+        renderer._painter = painter
+        assert out[0].tobytes() == out[1].tobytes(), f"pose {k}: {np.count_nonzero(out[0] != out[1])} values differ"
+        painted += not np.array_equal(out[0], renderer._clean_bg[v0:v1, u0:u1])
+    assert painted > 60  # the robot was really drawn, not two copies of the background
+
+
 def _random_session(seed: int):
     """Host-side bytes and clock steps of a session: good frames of every type, bad lengths and
     ranges, corrupted CRCs, stray zeros, long silences (failsafe), battery changes, resets."""

@@ -3,7 +3,8 @@
 ``make setup`` runs it. Without them everything still runs, in pure Python (a warning says so).
 
 * ``sim.native._sim_native``: the plant's RK4 step (plant_step.c, the same arithmetic as
-  sim/plant.py) and the firmware model: the board's own state machine and frame decoder
+  sim/plant.py), the software camera's painting of a robot (paint.c, as sim/camera.py's numpy
+  code, bit for bit) and the firmware model: the board's own state machine and frame decoder
   (firmware/lib/fwcore, firmware/lib/protocol) behind a simulated wire (fwsim.c).
 * ``host.native._host_native``: the run log's CSV row formatter (host/native/rowfmt.c), which
   its writer thread calls with the GIL released.
@@ -47,6 +48,24 @@ uint32_t fwsim_host_available(const fwsim_t *s, double now_s);
 uint32_t fwsim_host_read(fwsim_t *s, double now_s, uint8_t *out, uint32_t size);
 void fwsim_clear_to_host(fwsim_t *s);
 void fwsim_motor_duty(const fwsim_t *s, double *out);
+
+typedef struct {
+    int h, w, u0, v0, frame_w;
+    const float *plane_x, *plane_y, *gain;
+    float inv_foot;
+} paint_view_t;
+typedef struct {
+    float mid_x, mid_y, cos_t, sin_t, minus_sin_t, half_length, half_width;
+    float bgr[3];
+} paint_plate_t;
+typedef struct {
+    int bu0, bv0, bu1, bv1;
+    float radius;
+    float bgr[3];
+} paint_disc_t;
+void paint_plate(const paint_view_t *v, float *img, const paint_plate_t *p);
+void paint_disc(const paint_view_t *v, float *img, const paint_disc_t *d, const float *centres_x,
+                const float *centres_y, int n_poses);
 """
 
 HOST_CDEF = """
@@ -77,8 +96,9 @@ def _compile(name: str, cdef: str, header: str, sources: list[Path], include_dir
 def build(verbose: bool = False) -> list[Path]:
     fw = [FIRMWARE_LIB / "fwcore", FIRMWARE_LIB / "protocol"]
     return [
-        _compile("sim.native._sim_native", SIM_CDEF, '#include "plant_step.h"\n#include "fwsim.h"\n',
-                 [SIM_NATIVE / "plant_step.c", SIM_NATIVE / "fwsim.c", fw[0] / "fwcore.c", fw[1] / "protocol.c"],
+        _compile("sim.native._sim_native", SIM_CDEF, '#include "plant_step.h"\n#include "fwsim.h"\n#include "paint.h"\n',
+                 [SIM_NATIVE / "plant_step.c", SIM_NATIVE / "fwsim.c", SIM_NATIVE / "paint.c", fw[0] / "fwcore.c",
+                  fw[1] / "protocol.c"],
                  [SIM_NATIVE, *fw], SIM_NATIVE, verbose),
         _compile("host.native._host_native", HOST_CDEF, '#include "rowfmt.h"\n', [HOST_NATIVE / "rowfmt.c"],
                  [HOST_NATIVE], HOST_NATIVE, verbose),
