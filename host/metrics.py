@@ -154,13 +154,25 @@ class RunMetrics:
             reversals = (sr != prev[5]) + (sl != prev[6])
         self._energy += (tau_r_nm * tau_r_nm + tau_l_nm * tau_l_nm) * dt
         k_max, k_sum, n_k = 0.0, 0.0, 0
-        for i, k in enumerate(k_hat):
-            if k == k:
-                if k > k_max:
-                    k_max = k
-                if i < 2:
-                    k_sum += k
-                    n_k += 1
+        if len(k_hat) == 3:  # what the loop gives, every step: unrolled (the same arithmetic)
+            ka, kb, kc = k_hat
+            if ka == ka:
+                k_max, k_sum, n_k = (ka if ka > 0.0 else 0.0), k_sum + ka, 1
+            if kb == kb:
+                if kb > k_max:
+                    k_max = kb
+                k_sum += kb
+                n_k += 1
+            if kc == kc and kc > k_max:
+                k_max = kc
+        else:
+            for i, k in enumerate(k_hat):
+                if k == k:
+                    if k > k_max:
+                        k_max = k
+                    if i < 2:
+                        k_sum += k
+                        n_k += 1
         sat = 1 if saturated else 0
         args = (t_s, pos, head, dt, d_tau, d_duty, reversals, k_max, k_sum, n_k, sat)
         self.whole.add(*args)

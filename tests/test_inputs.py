@@ -309,7 +309,7 @@ def test_the_csv_header_is_on_disk_at_open(tmp_path):
 
 
 def test_bench_goals_are_judged_and_a_miss_is_named():
-    from host.cli.bench import check_goals
+    from host.cli.bench_runs import judge as check_goals
 
     met = check_goals({"realtime_factor": 25.0, "latency_ms_p99": 2.0,
                        "goals": {"realtime_factor": ">= 20", "latency_ms_p99": "<= 3"}})

@@ -44,35 +44,12 @@ def run(args: argparse.Namespace) -> int:
     if args._bench is None:
         raise CliError(f"benchmark '{args.target}' is not available in this version")
     from host.cli import print_summary
+    from host.cli.bench_runs import judge, load_average
 
-    result = check_goals(args._bench(args))
+    load_before = load_average()
+    result = args._bench(args)
+    # every bench says how loaded the machine was (a loaded machine slows every variant alike)
+    result.setdefault("load_average", {"before": load_before, "after": load_average()})
+    result = judge(result)
     print_summary(result, args.json)
     return ExitCode.OK if result["goals_met"] else ExitCode.GOALS_MISSED
-
-
-_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b,
-        ">": lambda a, b: a > b, "==": lambda a, b: a == b}
-
-
-def check_goals(result: dict) -> dict:
-    """``result`` with ``goals_met`` and ``goals_missed`` from its ``goals`` ({key: ">= 20"}).
-
-    Every bench returns ``goals``; a key it could not measure (None, NaN, absent) is a miss,
-    never a pass. A bench that already judged itself (``goals_met`` given) keeps its verdict,
-    and its ``goals_missed`` if it lists them. ``host bench`` exits 4 when a goal is missed."""
-    import math
-
-    goals = result.get("goals") or {}
-    judged = "goals_met" in result  # the bench judged itself: its verdict and misses stand
-    missed: list[str] = list(result.get("goals_missed") or result.get("misses") or [])
-    for key, rule in ({} if judged else goals).items():
-        op, _, bound = str(rule).strip().partition(" ")
-        value = result.get(key)
-        if op not in _OPS:
-            raise ValueError(f"bench goal '{key}: {rule}' is not 'OP NUMBER' (OP one of {', '.join(_OPS)})")
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-              and _OPS[op](value, float(bound)))
-        if not ok:
-            missed.append(f"{key} = {value} (goal {rule})")
-    met = bool(result.get("goals_met", True)) and not missed if judged else not missed
-    return {**result, "goals_met": met, "goals_missed": missed}

@@ -84,21 +84,29 @@ def load_average() -> list[float]:
         return []
 
 
-_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
+_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b,
+        ">": lambda a, b: a > b, "==": lambda a, b: a == b}
 
 
 def judge(result: dict) -> dict:
-    """``result`` with ``goals_met`` and ``goals_missed`` from its ``goals`` ({key: ">= 30"}): a
-    key that was not measured (absent, None, NaN) is a miss, never a pass. ``host bench`` exits 4
-    when ``goals_met`` is false."""
+    """``result`` with ``goals_met`` and ``goals_missed`` from its ``goals`` ({key: ">= 30"}).
+
+    A key that was not measured (absent, None, NaN) is a miss, never a pass. A bench that
+    already judged itself (``goals_met`` given) keeps its verdict, and its ``goals_missed`` (or
+    ``misses``) if it lists them. ``host bench`` exits 4 when ``goals_met`` is false."""
     import math
 
-    missed = []
-    for key, rule in (result.get("goals") or {}).items():
-        op, _, bound = str(rule).partition(" ")
+    goals = result.get("goals") or {}
+    judged = "goals_met" in result  # the bench judged itself: its verdict and misses stand
+    missed: list[str] = list(result.get("goals_missed") or result.get("misses") or [])
+    for key, rule in ({} if judged else goals).items():
+        op, _, bound = str(rule).strip().partition(" ")
+        if op not in _OPS:
+            raise ValueError(f"bench goal '{key}: {rule}' is not 'OP NUMBER' (OP one of {', '.join(_OPS)})")
         value = result.get(key)
         ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
               and _OPS[op](value, float(bound)))
         if not ok:
             missed.append(f"{key} = {value} (goal {rule})")
-    return {**result, "goals_met": not missed, "goals_missed": missed}
+    met = bool(result.get("goals_met", True)) and not missed if judged else not missed
+    return {**result, "goals_met": met, "goals_missed": missed}
