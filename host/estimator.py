@@ -320,6 +320,22 @@ class VisionEstimator:
         """The filter's estimate of what the nominal model misses, [b_v, b_ω]."""
         return np.array(self._anchor[1][5:7]) if self._anchor else np.zeros(2)
 
+    def heading_at(self, t_s: float) -> float | None:
+        """The filter's heading (rad) at ``t_s``, propagated from its last fusion through the
+        applied inputs; None before the first fusion, while it is rejecting (about to restart)
+        or beyond ``max_age_s`` past the last fusion. The one-disc fallback's heading
+        (host/vision/localiser.py ``heading_fn``): it runs inside this filter's measurement
+        poll, so it reads the fused state and fuses nothing."""
+        if self._anchor is None or self._rejects >= self.config.reacquire_after_rejects:
+            return None
+        t_a, X, _ = self._anchor
+        if t_s > t_a + self.config.max_age_s:
+            return None
+        if t_s <= t_a:  # older than the last fusion (a late frame): back along the turn rate
+            return X[2] - X[4] * (t_a - t_s)
+        X, _ = self._propagate(t_a, X, None, t_s)
+        return X[2]
+
 
 def _last_index_at_or_before(inputs: list[tuple[float, np.ndarray]], t: float) -> int:
     i = len(inputs) - 1

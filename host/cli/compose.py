@@ -220,7 +220,11 @@ def vision_estimator(camera, localiser, robot: str, actuator: Actuator, profile:
     feed = VisionFeed(camera, localiser.measure, robot)
     d_m = profile.geometry.com_offset_m
     model = LinearInputModel(actuator, profile.geometry, nominal_inertia_nu(gains, d_m))
-    return feed, VisionEstimator(model, d_m, config, feed.poll)
+    estimator = VisionEstimator(model, d_m, config, feed.poll)
+    if hasattr(localiser, "heading_fn"):
+        # one disc hidden: the position comes from the other along the estimator's heading
+        localiser.heading_fn = lambda name, t_s: estimator.heading_at(t_s) if name == robot else None
+    return feed, estimator
 
 
 def _use_vision(ends: LoopEnds, feed, estimator: VisionEstimator, localiser, est_cfg: EstimatorConfig,

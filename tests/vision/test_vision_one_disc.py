@@ -91,3 +91,69 @@ def test_a_position_alone_never_starts_the_estimate():
     queue = [PoseMeasurement(0.0, Pose2D(0.1, 0.2, float("nan")), 0.75, position_noise_m=0.004)]
     _prof, _g, est, _cfg = _estimator(lambda: [queue.pop(0)] if queue else [])
     assert not est.estimate(0.0).valid and est.stats["ignored"] == 1
+
+
+class _RearDiscHidden:
+    """The loop's camera with the rear disc covered (a hand over it) for capture times in
+    [t0, t1): the tracker then sees the front disc only."""
+
+    def __init__(self, camera, t0: float, t1: float) -> None:
+        self.camera, self.t0, self.t1 = camera, t0, t1
+
+    def read(self, timeout_s: float = 1.0):
+        import cv2
+
+        from host.interfaces import Frame
+
+        frame = self.camera.read(timeout_s=timeout_s)
+        if frame is None or not self.t0 <= frame.capture_time_s < self.t1:
+            return frame
+        image = frame.image.copy()
+        u, v = frame.truth["patch_px"]["robot"]["rear"]
+        cv2.circle(image, (int(round(u)), int(round(v))), 14, (120, 150, 200), -1, lineType=cv2.LINE_AA)
+        return Frame(image, frame.capture_time_s, frame.index, frame.arrival_time_s, frame.truth)
+
+    def __getattr__(self, name):  # frames_dropped, close, ...
+        return getattr(self.camera, name)
+
+
+def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path):
+    """The sim's bench run (vision in the loop, the robot on its circle, turning all the time)
+    with the rear disc covered for 2.5 s: the pose is still reported from the front disc,
+    flagged (theta NaN, raised σ), placed with the estimator's heading — beyond the 1 s the
+    localiser's own last-measured heading would last — and it is where the robot really is."""
+    from host.cli import parse_args
+    from host.cli.compose import compose_sim
+    from host.cli.run import drive, resolve_spec
+
+    args = parse_args(["run", "--sim", "--scenario", "bench", "--duration", "6"])
+    spec = resolve_spec(args)
+    ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed)
+    hidden = (2.5, 5.0)
+    ends.feed.camera = _RearDiscHidden(ends.feed.camera, *hidden)
+    loc = ends.localiser
+    assert loc.heading_fn is not None  # compose wired the estimator's heading in
+    truth_fn = ends.truth_fn
+    seen = []  # (capture time, measurement, true pose of C, heading the fallback used)
+
+    def observe(frame, m):  # noqa: ANN001
+        heading = loc.heading_fn("robot", frame.capture_time_s)
+        seen.append((frame.capture_time_s, m, truth_fn(frame.capture_time_s), heading))
+
+    ends.feed.frame_observers.append(observe)
+    try:
+        summary, _ = drive(spec, ends, tmp_path / "run")
+    finally:
+        ends.close()
+    assert summary["stop_reason"] == "completed"
+    inside = [s for s in seen if hidden[0] + 0.1 <= s[0] < hidden[1]]
+    late = [s for s in inside if s[0] >= hidden[0] + 1.3]  # past the localiser's own 1 s
+    assert len(inside) >= 60 and len(late) >= 30
+    errs, heading_errs = [], []
+    for t, m, truth, heading in inside:
+        assert m.pose is not None, t  # still reported
+        assert math.isnan(m.pose.theta_rad) and m.position_noise_m is not None, t  # flagged: position only
+        errs.append(math.hypot(m.pose.x_m - truth.x_m, m.pose.y_m - truth.y_m))
+        heading_errs.append(abs(math.remainder(heading - truth.theta_rad, 2 * math.pi)))
+    assert max(errs) < 0.004, max(errs)
+    assert max(heading_errs) < 0.03, max(heading_errs)
