@@ -5,7 +5,7 @@
 #   make test            host-compiled C unit tests (protocol, state machine, shared vectors)
 #   make fuzz            libFuzzer + ASan + UBSan on the frame decoder for FUZZ_SECONDS
 #   make flash PORT=/dev/ttyUSB0 [ENV=uno]   upload with avrdude (arduino bootloader)
-#   make FW_BAUD=250000  the same builds with another UART rate, in build/baud-250000
+#   make FW_BAUD=115200  the same builds with another UART rate, in build/baud-115200
 #   make sizes           print the size table again
 #   make pio-build       every env with PlatformIO too (../tools/pio.sh), and check the sizes agree
 #   make optiboot        build/optiboot/optiboot_atmega328.hex, the Uno's bootloader, from source
@@ -13,7 +13,7 @@
 ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
 CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
 VARIANT_DIR := $(ARDUINO_DIR)/variants/standard
-# FW_BAUD=N: the UART rate of every firmware build (default: include/config.h, 115200); such
+# FW_BAUD=N: the UART rate of every firmware build (default: include/config.h, 250000); such
 # builds go to build/baud-N so they never mix with the default ones
 FW_BAUD     ?=
 BUILD       ?= build$(if $(FW_BAUD),/baud-$(FW_BAUD))

@@ -31,7 +31,7 @@ class BenchProfile(BaseModel):
     version: int = Field(VERSION, ge=1, le=VERSION, description=f"1 (this host reads up to {VERSION})")
     camera: Optional[str] = Field(None, description="a device index (0), a stream URL, a video file or an image folder")
     port: Optional[str] = Field(None, description="a serial device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://HOST:PORT)")
-    baud: Optional[int] = Field(None, gt=0, le=4_000_000, description="a whole number of bits per second, e.g. 115200")
+    baud: Optional[int] = Field(None, gt=0, le=4_000_000, description="a whole number of bits per second, e.g. 250000")
     calibration: str = Field(".", min_length=1, description="a folder with camera.yaml, floor.yaml, markers.yaml")
     motor: Optional[str] = Field(None, description="a motor file from 'host calibrate motor' (e.g. motor.yaml)")
     scenario: str = Field("bench", min_length=1, description="a scenario name (bench, paper) or a .yaml path")
@@ -122,7 +122,7 @@ camera: {camera}
 # (socket://192.168.4.1:23 for a WiFi bridge). 'host ports --probe' tells which one it is.
 port: {port}
 
-# baud: the serial speed the firmware was built with (empty: the host's default)
+# baud: the serial speed the firmware was built with, FW_BAUD (empty: the default, 250000)
 baud: {baud}
 
 # calibration: the folder with camera.yaml, floor.yaml and markers.yaml (the host calibrate

@@ -233,10 +233,11 @@ class FwCore:
 
 @dataclass(frozen=True)
 class FirmwareModelConfig:
-    """Wire and board parameters of the model. ``baud`` is the nominal rate; like the real
-    firmware (U2X, UBRR 16 at 16 MHz) the model runs the wire at 117647 baud for 115200."""
+    """Wire and board parameters of the model. ``baud`` is the nominal rate (the firmware's
+    default FW_BAUD); like the real firmware (U2X at 16 MHz) the model runs the wire at the rate
+    the AVR makes: 250000 exactly (UBRR 7), 117647 for 115200 (UBRR 16)."""
 
-    baud: int = 115200
+    baud: int = 250000
     boot_delay_s: float = 0.0  # time from reset to the banner (bootloader), 0 in the sim
     battery_v: float = 7.4
     board: int = 0  # 0 = "sim" in INFO

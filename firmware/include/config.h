@@ -9,7 +9,7 @@
  *              3 = dual-PWM      (two PWM inputs per wheel: DRV8833, L9110S, BTS7960)
  *   FW_INVERT_RIGHT, FW_INVERT_LEFT   0/1: swap the wheel's direction (motor wired backwards)
  *   FW_WATCHDOG   0/1: AVR watchdog (default 1; 0 on the old Nano bootloader, see docs/bench.md)
- *   FW_BAUD       UART baud rate (default 115200, 8N1)
+ *   FW_BAUD       UART baud rate (default 250000, 8N1: exact on a 16 MHz AVR, see docs/bench.md)
  *
  * Pins are Arduino pin numbers of the ATmega328P (Uno and Nano share them) and are
  * given as (port letter, bit) so the firmware can write the registers directly.
@@ -37,7 +37,7 @@
 #define FW_TEST_HOOKS 0 /* 1 only in the simavr test build (make -C firmware test-elf) */
 #endif
 #ifndef FW_BAUD
-#define FW_BAUD 115200UL
+#define FW_BAUD 250000UL
 #endif
 
 #define FW_DRIVER_L298N 1

@@ -8,7 +8,8 @@
  * (ephemeral with --port 0, the default) is printed on stdout as "port N". One client at a
  * time; a new connection replaces the old one (host restarts and reconnects). Bytes from the
  * client enter the simulated UART at the simulated baud rate (simavr's receive FIFO, with
- * flow control), so the wire is as fast as a real 115200 baud line in simulated time.
+ * flow control), so the wire is as fast as a real line at the firmware's UART rate (FW_BAUD,
+ * from its UBRR) in simulated time.
  *
  * Bootloader (--boot HEX): the .hex (Optiboot, or the old Nano's ATmegaBOOT) is loaded where it
  * lives (the boot section, 0x7E00 / 0x7800) and the reset vector points there, as the BOOTRST

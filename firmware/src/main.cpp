@@ -89,7 +89,8 @@ extern "C" uint8_t fw_port_tx(const uint8_t *wire, uint8_t len)
 
 static void uart_init(void)
 {
-    /* U2X mode, as the Arduino core and bootloaders do: 115200 -> UBRR 16 (117647 baud) */
+    /* U2X mode, as the Arduino core and bootloaders do: 250000 -> UBRR 7 (exact),
+     * 115200 -> UBRR 16 (117647 baud, 2.1 % fast) */
     uint16_t ubrr = (uint16_t)(((F_CPU / 4UL / FW_BAUD) - 1UL) / 2UL);
     UCSR0A = _BV(U2X0);
     UBRR0H = (uint8_t)(ubrr >> 8);

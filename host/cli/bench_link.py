@@ -7,7 +7,7 @@ or WiFi bridge with ``--port`` (then without the cycle-level latency, which need
   them as fast as the link takes them (simavr paced to real time, threaded link over
   ``socket://``); ``lost`` = sent - applied (firmware's own frame counter).
 * ``wire_limit_per_s``: what the UART carries for this frame size (10 bits a byte at the baud
-  rate the firmware really runs: 117647 baud for 115200 with U2X at 16 MHz).
+  rate the firmware really runs: 250000 exactly with U2X at 16 MHz, 117647 for 115200).
 * ``rtt_ms_p50/p99``: PING/PONG round trips, one at a time.
 * ``cmd_to_pwm_cycles``: median CPU cycles from the UART receiving a command's last byte (its
   0x00 delimiter) to the first motor-output register change (simavr lockstep run).

@@ -21,7 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("folder", metavar="DIR", help="the bench folder (made if missing)")
     p.add_argument("--camera", metavar="SPEC", help="device index, stream URL, video file or image folder")
     p.add_argument("--port", metavar="PORT", help="serial device or pyserial URL (socket://HOST:PORT)")
-    p.add_argument("--baud", type=int, metavar="BPS", help="serial speed (default: the host's)")
+    p.add_argument("--baud", type=int, metavar="BPS", help="serial speed: the firmware's FW_BAUD (default: the host's, 250000)")
     p.add_argument("--force", action="store_true", help="write over an existing bench.yaml")
     return p
 

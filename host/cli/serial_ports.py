@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Iterable, Optional
 
 from host.link import protocol as P
+from host.link.baud import DEFAULT_BAUD
 
 # (vid, pid) -> what it is in plain words; pid None = any product of that vendor
 USB_SERIAL_CHIPS: dict[tuple[int, Optional[int]], str] = {
@@ -113,14 +114,12 @@ class Banner:
 
 def add_baud_argument(p: argparse.ArgumentParser) -> None:
     """``--baud`` on every command that opens a port (the firmware's FW_BAUD)."""
-    from host.link.baud import DEFAULT_BAUD
-
     p.add_argument("--baud", type=int, default=None, metavar="N",
                    help=f"serial baud rate: the firmware's FW_BAUD (default: bench.yaml's baud with --bench, "
                         f"else {DEFAULT_BAUD}; socket:// URLs carry bytes at any rate)")
 
 
-def probe_port(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) -> tuple[Optional[Banner], str]:
+def probe_port(port_url: str, timeout_s: float = 2.5, baudrate: int = DEFAULT_BAUD) -> tuple[Optional[Banner], str]:
     """The firmware's banner on ``port_url`` at ``baudrate`` (None if nothing answers) and, when
     garbage came back instead, a one-line baud mismatch finding naming the rate that answers
     (other rates tried: each reopen resets the board). Raises the link's one-line LinkFailure
@@ -135,7 +134,7 @@ def probe_port(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) ->
     return None, ""
 
 
-def probe_banner(port_url: str, timeout_s: float = 2.5, baudrate: int = 115200) -> Optional[Banner]:
+def probe_banner(port_url: str, timeout_s: float = 2.5, baudrate: int = DEFAULT_BAUD) -> Optional[Banner]:
     """Open ``port_url``, send HELLO until the firmware's INFO arrives or ``timeout_s`` passes.
 
     Returns None when nothing answers in protocol v1 framing; raises the link's one-line

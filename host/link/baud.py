@@ -18,10 +18,10 @@ from host.link import protocol as P
 log = logging.getLogger(__name__)
 
 #: the host's and the firmware's default (firmware/include/config.h FW_BAUD)
-DEFAULT_BAUD = 115200
-#: what the firmware is built with (FW_BAUD; exact or U2X-close on a 16 MHz AVR), most likely first,
+DEFAULT_BAUD = 250000
+#: what the firmware is built with (FW_BAUD; exact or U2X-close on a 16 MHz AVR), the default first,
 #: then the rates other serial programs leave a board at
-CANDIDATE_BAUDS = (115200, 250000, 500000, 1000000, 57600, 230400, 38400, 9600)
+CANDIDATE_BAUDS = (250000, 115200, 500000, 1000000, 57600, 230400, 38400, 9600)
 
 
 @dataclass(frozen=True)

@@ -36,21 +36,39 @@ def _host(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def fast_build(built_firmware) -> Path:
-    r = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware"), "firmware", "FW_BAUD=250000"],
+def slow_build(built_firmware) -> Path:
+    """The non-default rate: every build at FW_BAUD=115200 (the default is 250000)."""
+    r = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware"), "firmware", "FW_BAUD=115200"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
-    return BUILD / "baud-250000/uno/firmware.elf"
+    return BUILD / "baud-115200/uno/firmware.elf"
+
+
+def test_the_default_rate_is_the_same_everywhere():
+    """firmware config.h, the host's default, the firmware model and PlatformIO's monitor agree."""
+    import configparser
+    import re
+
+    from host.link.baud import CANDIDATE_BAUDS, DEFAULT_BAUD
+    from sim.firmware_model import FirmwareModelConfig
+
+    config_h = (ROOT / "firmware/include/config.h").read_text()
+    assert int(re.search(r"#define FW_BAUD (\d+)UL", config_h).group(1)) == DEFAULT_BAUD == 250000
+    assert FirmwareModelConfig().baud == DEFAULT_BAUD and FirmwareModelConfig().wire_baud == 250000.0  # exact
+    assert CANDIDATE_BAUDS[0] == DEFAULT_BAUD  # the default is probed first
+    ini = configparser.ConfigParser()
+    ini.read(ROOT / "firmware/platformio.ini")
+    assert ini["env"]["monitor_speed"] == str(DEFAULT_BAUD)
 
 
 @pytest.mark.avr
-@pytest.mark.parametrize("fw_baud", [115200, 250000])
-def test_doctor_names_the_rate_that_answers(built_firmware, fast_build, fw_baud):
+@pytest.mark.parametrize("fw_baud", [250000, 115200])
+def test_doctor_names_the_rate_that_answers(built_firmware, slow_build, fw_baud):
     from sim.avr import AvrFirmware
     from sim.serial_line import PtyLine
 
-    elf = BUILD / "uno/firmware.elf" if fw_baud == 115200 else fast_build
-    wrong = 250000 if fw_baud == 115200 else 115200
+    elf = BUILD / "uno/firmware.elf" if fw_baud == 250000 else slow_build
+    wrong = 115200 if fw_baud == 250000 else 250000
     with AvrFirmware(elf, None, realtime=True) as fw, PtyLine(fw.port, fw_baud) as line:
         ok = _host("doctor", "--port", line.device, "--baud", str(fw_baud))
         assert ok.returncode == 0 and "tde-robot firmware" in ok.stdout, ok.stdout + ok.stderr
@@ -62,14 +80,14 @@ def test_doctor_names_the_rate_that_answers(built_firmware, fast_build, fw_baud)
 
 
 @pytest.mark.avr
-def test_ports_probe_tells_the_mismatch(fast_build):
+def test_ports_probe_tells_the_mismatch(slow_build):
     from host.cli.serial_ports import probe_port
     from sim.avr import AvrFirmware
     from sim.serial_line import PtyLine
 
-    with AvrFirmware(fast_build, None, realtime=True) as fw, PtyLine(fw.port, 250000) as line:
-        banner, hint = probe_port(line.device, 2.5, 250000)
-        assert banner is not None and banner.board == "uno" and hint == ""
+    with AvrFirmware(slow_build, None, realtime=True) as fw, PtyLine(fw.port, 115200) as line:
         banner, hint = probe_port(line.device, 2.5, 115200)
+        assert banner is not None and banner.board == "uno" and hint == ""
+        banner, hint = probe_port(line.device)  # the default rate, 250000
         assert banner is None
-        assert "no valid frame at 115200 baud" in hint and "use --baud 250000" in hint
+        assert "no valid frame at 250000 baud" in hint and "use --baud 115200" in hint

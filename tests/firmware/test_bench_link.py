@@ -28,8 +28,9 @@ def test_bench_link_against_simavr(built_firmware):
     assert KEYS <= set(r)
     assert r["lost"] == 0 and r["commands_sent"] > 0 and r["commands_per_s"] > 0
     # a SET_PWM is 12 bytes on the wire: the leading 0x00 and the 11-byte frame
-    assert r["wire_limit_per_s"] == pytest.approx(117647 / 10 / 12, rel=1e-3)
-    assert r["sim_wire_limit_per_s"] == pytest.approx(16e6 / 1496 / 12, rel=1e-3)  # simavr: 11 bit times a byte
+    # the default rate, 250000: exact on the AVR (U2X, UBRR 7)
+    assert r["baud_actual"] == 250000 and r["wire_limit_per_s"] == pytest.approx(250000 / 10 / 12, rel=1e-3)
+    assert r["sim_wire_limit_per_s"] == pytest.approx(16e6 / 704 / 12, rel=1e-3)  # simavr: 11 bit times a byte
     assert r["cmd_to_pwm_cycles"] is not None and r["cmd_to_pwm_cycles"] <= 2000  # cycles: deterministic
     assert r["rtt_ms_p99"] >= r["rtt_ms_p50"] > 0
 

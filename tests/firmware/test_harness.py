@@ -18,7 +18,7 @@ ELF = Path(__file__).resolve().parents[2] / "firmware/build/uno/firmware.elf"
 def test_a_host_far_ahead_of_the_uart_gets_back_pressure_not_a_stall(built_firmware):
     """2000 SET_PWM frames (22 KB, 2.7x the harness's 8 KiB buffer) written at once, then ONE
     lockstep step of 2.5 s simulated time (the wire carries them in 1.9 s): every frame reaches
-    the firmware inside that step, in order, as it would on a real 115200 baud line. Before the
+    the firmware inside that step, in order, as it would on a real line at FW_BAUD. Before the
     back-pressure fix the step waited 10 s for bytes that did not fit, then ran with only the
     first 8 KiB: 745 frames arrived in the step and the rest a step later."""
     from sim.avr import AvrFirmware
