@@ -378,8 +378,7 @@ class CalibrationPage:
         return {"frames": self.frames_seen, **s}
 
     def act(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
-        if path == "/quit":
-            self.quit.set()
+        if path == "/quit":  # the handler sets self.quit once this answer is sent
             return {"ok": True, "message": "done: you can close this page"}
         image = self.latest()
         with self._lock:
@@ -442,6 +441,9 @@ class _Handler(BaseHTTPRequestHandler):
             return
         try:
             self._json(200, self.page.act(path, body))
+            if path == "/quit":  # after the answer is written: the tool shuts the server down then
+                self.wfile.flush()
+                self.page.quit.set()
         except CalibrationError as exc:
             self._json(400 if "unknown action" not in str(exc) else 404, {"ok": False, "message": str(exc)})
         except (BrokenPipeError, ConnectionResetError, TimeoutError) as exc:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 
 # One BLAS thread: the loop's vectors are tiny, and OpenBLAS's worker would spin on the other
-# core (≈ 4 µs per 1 kHz step in issue 14's profile) that the run-log writer and the OS need. Set
+# core (≈ 4 µs per 1 kHz step in issue 14's profile), and a busy second core slows this one. Set
 # before anything imports numpy; an explicit setting in the environment wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

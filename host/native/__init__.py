@@ -1,7 +1,7 @@
 """The runtime's compiled helper (built by ``make setup``: ``python -m sim.native.build``).
 
 :func:`load` returns the cffi module, or None (one warning per process) when it was not built:
-the run log then formats its rows in Python, on its writer thread. :func:`load_compiled` is the
+the run log then formats its rows in Python (the same text). :func:`load_compiled` is the
 one loader behind it and behind ``sim.native.load``.
 """
 
