@@ -74,7 +74,10 @@ class RunLog:
     def step(self, values: Sequence[float]) -> None:
         """One row of :data:`STEP_COLUMNS` (floats; NaN where not applicable)."""
         buf = self._buf
-        buf.extend(values)
+        if type(values) is list:
+            buf.fromlist(values)  # half the cost of extend: the loop's rows are lists
+        else:
+            buf.extend(values)
         self.rows += 1
         now = time.monotonic()
         if now - self._flushed_at > self.FLUSH_S or len(buf) >= self.MAX_BATCH_ROWS * self._ncols:

@@ -51,8 +51,7 @@ def _micro(repeats: int) -> dict:
     profile = load_profile("paper")
     ctrl = make_controller("tde-asmc", profile.geometry, load_gains("paper"), 1e-3)
     ref = Trajectory(TrajectoryConfig("paper_circle", 2.0, 2.0)).sample(1.0)
-    x = ControlInput(1.0, np.array([1.9, 0.1, 1.6]), np.array([1.9, 1.0]), np.array([0.1, 1.9, 1.0]),
-                     np.array([0.01, -0.02, 0.0]), ref)
+    x = ControlInput(1.0, (1.9, 0.1, 1.6), (1.9, 1.0), (0.1, 1.9, 1.0), (0.01, -0.02, 0.0), ref)  # as the loop gives it
 
     def controller_step() -> None:
         out = ctrl.step(x)

@@ -188,7 +188,7 @@ class TdeOutputController:
         self.tde_estimate = [0.0, 0.0]  # ĥ of the last step (for tests and logs)
         self._h_alpha = period_s / (gains.tde_filter_s + period_s) if gains.tde_filter_s > 0 else 1.0
         self._h_filtered = [0.0, 0.0]
-        self._theta = 0.0
+        self._cos_sin = (1.0, 0.0)  # cos θ, sin θ of the last step
 
     def step(self, x: ControlInput) -> ControlOutput:
         ref = x.reference
@@ -196,7 +196,6 @@ class TdeOutputController:
         vx, vy, _ = x.q_dot
         ax, ay, _ = x.q_ddot_prev
         (rx, ry), (rvx, rvy) = ref.position_m, ref.velocity_m_s
-        self._theta = theta
         e, e_dot = [rx - px, ry - py], [rvx - vx, rvy - vy]
         h_hat = [ax - self._model_accel_prev[0], ay - self._model_accel_prev[1]]  # eq. (11)
         if self._h_alpha < 1.0:  # low-passed ĥ: the measured ÿ is a difference of noisy velocities
@@ -205,7 +204,7 @@ class TdeOutputController:
         self.tde_estimate = h_hat
         a, s, k_hat = self.law.acceleration_command(e, e_dot, ref.acceleration_m_s2, h_hat)
         # u = Ḡ⁻¹ a = M̄_ν J(θ)⁻¹ a, with J⁻¹ a = [c a₀ + s a₁, (c a₁ − s a₀)/d]
-        c, sn = math.cos(theta), math.sin(theta)
+        c, sn = self._cos_sin = math.cos(theta), math.sin(theta)  # applied() uses them too
         force = self._m_v * (c * a[0] + sn * a[1])
         moment = self._m_w * (c * a[1] - sn * a[0]) / self.d_m
         # τ = (SᵀB)⁻¹ u = (r/2) [F + M/L, F − M/L]
@@ -219,7 +218,7 @@ class TdeOutputController:
         # ÿ the nominal model expects from u = SᵀB τ: J(θ) M̄_ν⁻¹ u
         v_dot = (tau_r + tau_l) / r / self._m_v
         w_dot = half_track * (tau_r - tau_l) / r / self._m_w
-        c, sn = math.cos(self._theta), math.sin(self._theta)
+        c, sn = self._cos_sin  # of θ at this command's step
         self._model_accel_prev = [c * v_dot - d * sn * w_dot, sn * v_dot + d * c * w_dot]
         self.law.saturated = saturated
 
