@@ -8,6 +8,7 @@ from __future__ import annotations
 import array
 import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,6 +227,26 @@ def _loop_rows(tmp_path, argv, native: bool, monkeypatch) -> tuple[np.ndarray, d
     table = np.array(rows)
     table[:, STEP_COLUMNS.index("host_ms")] = 0.0  # the one wall-clock column
     return table, summary
+
+
+GOLDEN = Path(__file__).parent / "data" / "golden" / "paper_2s_every_10th_step.csv"
+
+
+@pytest.mark.parametrize("native", [True, False], ids=["compiled", "python"])
+def test_the_paper_run_gives_the_results_it_gave_before_the_speed_work(tmp_path, monkeypatch, native):
+    """Speed work must not change a result: the paper scenario's truth, s, K̂ and torques, every
+    10th step of 2 s, against values logged at main@4bbc038 (the same to the last bit then), within
+    1e-12, on the compiled and on the pure-Python paths."""
+    from host.runlog import STEP_COLUMNS
+
+    lines = [line for line in GOLDEN.read_text().splitlines() if not line.startswith("#")]
+    columns = lines[0].split(",")
+    golden = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    table, _ = _loop_rows(tmp_path, ["--scenario", "paper", "--duration", "2"], native, monkeypatch)
+    got = table[::10][:, [STEP_COLUMNS.index(c) for c in columns]]
+    assert got.shape == golden.shape
+    worst = np.abs(got - golden).max(axis=0)
+    assert np.all(worst <= 1e-12), dict(zip(columns, worst))
 
 
 @pytest.mark.parametrize("argv", [
