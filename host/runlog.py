@@ -123,10 +123,12 @@ class RowFormatter:
         self._row_format = ",".join(["%.9g"] * ncols) + "\n"
         self._out = None if self._mod is None else self._mod.ffi.new("char[]", 32 * self.CHUNK_ROWS * ncols + 1)
 
-    def write(self, fh, batch: array.array) -> None:  # noqa: ANN001 (a binary file)
+    def write(self, fh, batch: array.array) -> None:  # noqa: ANN001 (an unbuffered binary file)
         k = self.CHUNK_ROWS * self._ncols
         for i in range(0, len(batch), k):
-            fh.write(self.format(batch[i:i + k]))
+            data = memoryview(self.format(batch[i:i + k]))
+            while data:  # a raw file may take part of a write (a signal, a nearly full disk)
+                data = data[fh.write(data):]
 
     def format(self, batch: array.array) -> bytes:
         rows = len(batch) // self._ncols

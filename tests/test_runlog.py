@@ -78,3 +78,25 @@ def test_a_write_error_is_reported_not_lost(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="No space left"):
         log.flush()
     real.close()
+
+
+def test_a_partial_write_is_finished_not_dropped(tmp_path, monkeypatch):
+    """The steps file is unbuffered: a write that takes only part of the bytes (POSIX allows it)
+    must be continued, not lose the rest of the batch."""
+    log = RunLog(tmp_path / "run", {})
+    real = log._fh
+
+    class Trickle:  # takes at most 1000 bytes a call, as a raw file may
+        closed = False
+
+        def write(self, data):  # noqa: ANN001
+            return real.write(bytes(data[:1000]))
+
+    monkeypatch.setattr(log, "_fh", Trickle())
+    rows = [[float(k) + 0.123456789] * len(STEP_COLUMNS) for k in range(300)]
+    for row in rows:
+        log.step(row)
+    log.flush()
+    real.close()
+    steps = read_steps(tmp_path / "run")
+    np.testing.assert_allclose(steps["t_s"], [r[0] for r in rows], rtol=1e-8)
