@@ -74,7 +74,10 @@ class RunLog:
     def step(self, values: Sequence[float]) -> None:
         """One row of :data:`STEP_COLUMNS` (floats; NaN where not applicable)."""
         buf = self._buf
-        buf.extend(values)
+        if type(values) is list:
+            buf.fromlist(values)  # half the cost of extend: the loop's rows are lists
+        else:
+            buf.extend(values)
         self.rows += 1
         now = time.monotonic()
         if now - self._flushed_at > self.FLUSH_S or len(buf) >= self.MAX_BATCH_ROWS * self._ncols:
@@ -120,10 +123,12 @@ class RowFormatter:
         self._row_format = ",".join(["%.9g"] * ncols) + "\n"
         self._out = None if self._mod is None else self._mod.ffi.new("char[]", 32 * self.CHUNK_ROWS * ncols + 1)
 
-    def write(self, fh, batch: array.array) -> None:  # noqa: ANN001 (a binary file)
+    def write(self, fh, batch: array.array) -> None:  # noqa: ANN001 (an unbuffered binary file)
         k = self.CHUNK_ROWS * self._ncols
         for i in range(0, len(batch), k):
-            fh.write(self.format(batch[i:i + k]))
+            data = memoryview(self.format(batch[i:i + k]))
+            while data:  # a raw file may take part of a write (a signal, a nearly full disk)
+                data = data[fh.write(data):]
 
     def format(self, batch: array.array) -> bytes:
         rows = len(batch) // self._ncols
