@@ -14,6 +14,7 @@
 #include <Arduino.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <avr/sleep.h>
 #include <avr/wdt.h>
 
@@ -172,25 +173,68 @@ static void outputs_update(void)
     }
 }
 
-/* ---- reset cause: MCUSR, or r2 where Optiboot leaves it after clearing MCUSR ---- */
-static uint8_t reset_cause __attribute__((section(".noinit")));
+/* ---- reset cause (fw_reset_classify in lib/fwcore): MCUSR, r2, and the watchdog interrupt's
+ * marker, saved before the C runtime runs (.init3: after the stack, before .data/.bss), since a
+ * bootloader may have cleared MCUSR and C code may reuse r2 ---- */
+#define WDT_MARKER 0x57444F47UL /* written only by the watchdog interrupt, just before its reset */
+static volatile uint32_t wdt_marker __attribute__((section(".noinit")));
+static fw_boot_flags_t boot_flags __attribute__((section(".noinit")));
 extern "C" void fw_early_init(void) __attribute__((naked, used, section(".init3")));
 extern "C" void fw_early_init(void)
 {
-    uint8_t m = MCUSR;
     uint8_t r2;
     __asm__ __volatile__("mov %0, r2" : "=r"(r2));
-    if (m == 0) m = r2;
-    reset_cause = (uint8_t)(m & 0x0Fu);
+    boot_flags.r2 = r2;
+    boot_flags.mcusr = MCUSR;
+    boot_flags.wdt_fired = (uint8_t)(wdt_marker == WDT_MARKER);
+    wdt_marker = 0;
     MCUSR = 0;
     wdt_disable(); /* a watchdog reset leaves the watchdog running at 16 ms */
 }
 
-/* fw_port.h: the reset cause saved by fw_early_init */
+/* fw_port.h: the classified reset cause. The bootloader's version word is the last flash word
+ * (Optiboot's .version; 0xFFFF without Optiboot): it says whether r2 means anything. */
 extern "C" uint8_t fw_port_reset_cause(void)
 {
-    return reset_cause;
+    fw_boot_flags_t b = boot_flags;
+    b.r2_valid = fw_reset_r2_valid(pgm_read_word((uint16_t)(FLASHEND - 1u)));
+    return fw_reset_classify(&b);
 }
+
+#if FW_WATCHDOG
+/* Interrupt-and-reset mode: the first timeout of the watchdog (the main loop stopped feeding it
+ * for 120 ms) runs this, and the reset follows within 16 ms. It stops the motors at once and
+ * leaves the marker by which the next boot tells its own hang from a bootloader's watchdog exit
+ * (Optiboot leaves its upload window through a watchdog reset, and hides MCUSR). A hang with
+ * interrupts off skips it: the reset still comes (WDE), reported only when MCUSR survives. */
+ISR(WDT_vect)
+{
+    wdt_marker = WDT_MARKER;
+    wheel_right(0);
+    wheel_left(0);
+#if FW_DRIVER == FW_DRIVER_TB6612
+    PIN_LOW(FW_STBY);
+#endif
+    wdt_enable(WDTO_15MS);
+    for (;;) {
+    }
+}
+
+static void watchdog_start(void)
+{
+    /* WDTO_120MS with WDIE: interrupt first, then reset. WDE and the prescaler change only in
+     * the 4 cycles after WDCE|WDE is written, hence the two stores back to back. */
+    uint8_t sreg = SREG;
+    cli();
+    __asm__ __volatile__("wdr\n\t"
+                         "sts %0, %1\n\t"
+                         "sts %0, %2\n\t"
+                         :
+                         : "n"(_SFR_MEM_ADDR(WDTCSR)), "r"((uint8_t)(_BV(WDCE) | _BV(WDE))),
+                           "r"((uint8_t)(_BV(WDIE) | _BV(WDE) | _BV(WDP1) | _BV(WDP0))));
+    SREG = sreg;
+}
+#endif
 
 /* ---- battery ADC (polled) ---- */
 static uint16_t batt_mv;
@@ -226,7 +270,7 @@ void setup(void)
     proto_rx_init(&rx);
     outputs_update();
 #if FW_WATCHDOG
-    wdt_enable(WDTO_120MS);
+    watchdog_start();
 #endif
     fw_core_banner(&core);
 }
@@ -242,10 +286,16 @@ void loop(void)
         if (r == PROTO_RX_FRAME) {
 #if FW_TEST_HOOKS
             /* test builds only (make -C firmware test-elf): type 0x7E hangs the main loop so
-             * the simavr tests can watch the watchdog reset the board */
+             * the simavr tests can watch the watchdog reset the board; type 0x7D leaves WDRF in
+             * r2 and waits (feeding the watchdog) for an external reset, the stale r2 that
+             * Optiboot 4.4 hands on (tests/firmware/test_reset_cause.py) */
             if (rx.buf[0] == 0x7Eu)
                 for (;;) {
                 }
+            if (rx.buf[0] == 0x7Du) {
+                __asm__ __volatile__("ldi r24, 0x08\n\tmov r2, r24" ::: "r24", "r2");
+                for (;;) wdt_reset();
+            }
 #endif
             fw_core_on_frame(&core, rx.buf, rx.len, millis());
             outputs_update();

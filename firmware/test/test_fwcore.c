@@ -228,6 +228,39 @@ int main(void)
         for (k = 0; k < 70000; k++) fw_core_on_error(&c, PROTO_ERR_CRC);
         CHECK(c.err_crc == 0xFFFF, "saturating counter");
     }
+    /* the reset cause behind a bootloader (fw_reset_classify): {mcusr, r2, r2_valid, wdt_fired} */
+    {
+        static const struct {
+            fw_boot_flags_t b;
+            uint8_t cause;
+            const char *what;
+        } cases[] = {
+            {{0x02, 0x00, 0, 0}, 0x02, "no bootloader or ATmegaBOOT: DTR reset, MCUSR as found"},
+            {{0x08, 0x08, 0, 1}, 0x08, "no bootloader: the firmware's hang (interrupt ran)"},
+            {{0x08, 0x00, 0, 0}, 0x08, "no bootloader: a hang with interrupts off (MCUSR still says so)"},
+            {{0x00, 0x08, 0, 0}, 0x00, "Optiboot 4.4 DTR reset: MCUSR cleared, r2 stale (WDRF): not a fault"},
+            {{0x00, 0x09, 0, 0}, 0x00, "Optiboot 4.4: r2 is never read"},
+            {{0x00, 0x55, 0, 1}, 0x08, "Optiboot 4.4: the firmware's hang (interrupt ran)"},
+            {{0x00, 0x08, 1, 0}, 0x00, "Optiboot 6 DTR reset: r2 = WDRF of its own window's timeout"},
+            {{0x00, 0x08, 1, 1}, 0x08, "Optiboot 6: the firmware's hang"},
+            {{0x00, 0x04, 1, 0}, 0x04, "Optiboot 6: brown-out passed in r2"},
+            {{0x00, 0x01, 1, 0}, 0x01, "Optiboot 6: power-on passed in r2"},
+            {{0x0A, 0x0A, 1, 0}, 0x02, "Optiboot 8 DTR reset: EXTRF|WDRF = its window's timeout"},
+            {{0x08, 0x08, 1, 0}, 0x08, "Optiboot 8: a hang with interrupts off (WDRF alone in MCUSR)"},
+            {{0x01, 0x00, 0, 1}, 0x01, "power-on: a marker in uninitialised RAM is noise"},
+            {{0x05, 0x00, 0, 1}, 0x05, "power-on with brown-out: still no watchdog"},
+        };
+        size_t k;
+        for (k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+            uint8_t got = fw_reset_classify(&cases[k].b);
+            CHECK(got == cases[k].cause, "%s: cause 0x%02x, expected 0x%02x", cases[k].what, got, cases[k].cause);
+            reset(got);
+            CHECK((c.state == FW_STATE_FAULT) == ((cases[k].cause & FW_RESET_WDRF) != 0), "%s: boot state", cases[k].what);
+        }
+        CHECK(!fw_reset_r2_valid(0x0404u), "Optiboot 4.4 (the Uno's) does not pass r2");
+        CHECK(fw_reset_r2_valid(0x0406u) && fw_reset_r2_valid(0x0602u) && fw_reset_r2_valid(0x0800u), "4.6, 6.2, 8.0 do");
+        CHECK(!fw_reset_r2_valid(0xFFFFu), "erased flash (no Optiboot there, or ATmegaBOOT) does not");
+    }
     printf("test_fwcore: %d checks, %d failures\n", checks, failures);
     return failures ? 1 : 0;
 }

@@ -6,10 +6,12 @@
    `make flash PORT=net:...` (METHOD=make) or `pio run -t upload --upload-port net:...` (METHOD=pio),
    and reads it back to verify.
 3. `host doctor --port socket://127.0.0.1:PORT` connects (another reset: the bootloader runs, gets
-   no programmer, hands over), and must report the firmware's version and DISARMED.
+   no programmer, hands over through its watchdog), and must report the firmware's version and
+   that it was DISARMED when the host connected (not FAULT: the bootloader's watchdog exit is not
+   the firmware's own watchdog).
 
 Prints one JSON line: env, method, uploaded_bytes, verify_ok, handshake_ok, seconds (the upload),
-total_seconds; exit status 0 only if all of it worked. Stdlib only.
+total_seconds, state_at_connect; exit status 0 only if all of it worked. Stdlib only.
 """
 from __future__ import annotations
 
@@ -77,8 +79,10 @@ def main() -> int:
             text = doc.stdout + doc.stderr
             log.append(f"$ host doctor --port socket://127.0.0.1:{port}\n{text}")
             result["firmware"] = (re.search(r"tde-robot firmware \S+ on \S+", text) or [None])[0]
+            result["state_at_connect"] = (re.search(r"firmware state: (\w+) when the host connected", text)
+                                          or [None, None])[1]
             result["handshake_ok"] = bool(doc.returncode == 0 and f"firmware {_fw_version()} on" in text
-                                          and "DISARMED" in text)
+                                          and result["state_at_connect"] == "DISARMED")
     finally:
         try:
             h.stdin.write("quit\n")

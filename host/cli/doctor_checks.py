@@ -406,8 +406,9 @@ def _state_finding(state_at_connect: int, reset_cause: int, telemetry: Any) -> F
     if state_at_connect == 0:
         return Finding("firmware state", OK, f"DISARMED when the host connected; {after}")
     if state_at_connect == 3 and reset_cause & 0x08:
-        return Finding("firmware state", OK, f"FAULT after a watchdog reset (cause 0x{reset_cause:02x}: normal for "
-                       f"Optiboot when opening the port reset the board), cleared by STOP; {after}")
+        return Finding("firmware state", WARN, f"FAULT when the host connected: the firmware's own watchdog reset "
+                       f"the board (cause 0x{reset_cause:02x}: its main loop stopped for 120 ms), cleared by STOP; "
+                       f"{after}", "if it happens again, note what the robot was doing and report it with the run log")
     if state_at_connect == 1:
         return Finding("firmware state", FAIL, f"ARMED when the host connected: another program was driving "
                        f"the robot; {after}", "close the other program before a run")

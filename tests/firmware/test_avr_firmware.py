@@ -122,6 +122,7 @@ def test_watchdog_configuration(built_firmware, env, enabled):
         wdtcsr = fw.regs()["WDTCSR"]
         if enabled:
             assert wdtcsr & 0x08 and wdtcsr & 0x27 == 0x03, hex(wdtcsr)  # WDE, WDP = 011 (128 ms nominal)
+            assert wdtcsr & 0x40, hex(wdtcsr)  # WDIE: the interrupt first (motors off, marker), then the reset
         else:
             assert not wdtcsr & 0x48, hex(wdtcsr)
         assert link.info.board == (1 if env == "uno" else 3)

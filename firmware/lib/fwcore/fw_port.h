@@ -3,7 +3,8 @@
  *
  * lib/fwcore (the state machine) and lib/protocol (the codec) never include a platform
  * header; they call these functions, which each platform implements once:
- *   src/main.cpp         the ATmega328P (UART transmit ring, MCUSR / Optiboot's r2)
+ *   src/main.cpp         the ATmega328P (UART transmit ring; MCUSR, r2 and the watchdog
+ *                        interrupt's marker, classified by fw_reset_classify)
  *   test/host_port.c     the host-compiled unit tests, the fuzzer and the fwcore driver
  *                        (transmit capture buffer, a settable reset cause)
  * So the dependency runs one way: platform -> fwcore -> fw_port.h, never fwcore -> main.cpp.
@@ -22,7 +23,8 @@ extern "C" {
 uint8_t fw_port_tx(const uint8_t *wire, uint8_t len);
 
 /* The cause of the last reset, as MCUSR bits: 1 power-on, 2 external (DTR), 4 brown-out,
- * 8 watchdog. Read once at boot and passed to fw_core_init. */
+ * 8 watchdog of the firmware itself; 0 when a bootloader cleared MCUSR and passed nothing on
+ * (Optiboot 4.4). Read once at boot and passed to fw_core_init (WDRF boots into FAULT). */
 uint8_t fw_port_reset_cause(void);
 
 #ifdef __cplusplus

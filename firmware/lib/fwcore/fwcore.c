@@ -112,6 +112,25 @@ void fw_core_init(fw_core_t *c, uint8_t board, uint8_t driver, uint8_t reset_cau
     c->last_cmd_ms = c->last_tick_ms = c->last_telem_ms = now_ms;
 }
 
+uint8_t fw_reset_r2_valid(uint16_t boot_version_word)
+{
+    return (uint8_t)(boot_version_word != 0xFFFFu && boot_version_word >= 0x0406u);
+}
+
+uint8_t fw_reset_classify(const fw_boot_flags_t *b)
+{
+    uint8_t f = (uint8_t)((b->mcusr ? b->mcusr : (b->r2_valid ? b->r2 : 0u)) & 0x0Fu);
+    if (f & FW_RESET_PORF)
+        f = (uint8_t)(f & ~FW_RESET_WDRF); /* power-on: RAM (the interrupt's marker) is noise */
+    else if (b->wdt_fired)
+        f = (uint8_t)(f | FW_RESET_WDRF); /* the firmware hung: its watchdog interrupt saw it */
+    else if (b->mcusr == 0u || (f & FW_RESET_EXTRF))
+        /* WDRF that a bootloader passed on (Optiboot 6: alone; 8: with EXTRF) without the
+         * interrupt having run is the bootloader leaving its upload window, not a fault */
+        f = (uint8_t)(f & ~FW_RESET_WDRF);
+    return f;
+}
+
 void fw_core_banner(fw_core_t *c)
 {
     send_info(c, 0);

@@ -14,7 +14,8 @@
  *             applied, or than the ARM that opened the window, is rejected (NAK 13), so a
  *             bridge that buffers and re-sends old frames cannot keep the robot driving.
  *   FAILSAFE  motors off at once (no slew); ARM needed to drive again.
- *   FAULT     motors off; entered at boot after a watchdog reset and when the battery
+ *   FAULT     motors off; entered at boot after a watchdog reset of the firmware itself
+ *             (fw_reset_classify: not a bootloader's watchdog exit) and when the battery
  *             stays below battery_min_mv for 500 ms; ARM refused (NAK 9); STOP clears
  *             it once the cause is gone.
  * Units: time in ms of the firmware clock (millis), duties in PWM counts -255..255
@@ -50,7 +51,35 @@ extern "C" {
 #define FW_RIGHT 0
 #define FW_LEFT 1
 
+#define FW_RESET_PORF 0x01u
+#define FW_RESET_EXTRF 0x02u
+#define FW_RESET_BORF 0x04u
 #define FW_RESET_WDRF 0x08u
+
+/* What the platform found at boot, before anything cleared it (main.cpp, .init3). A bootloader
+ * between the reset and the firmware changes what MCUSR says:
+ *   Optiboot 4.4 (Uno, new Nano, the Arduino IDE's hex) clears MCUSR and passes nothing on; it
+ *     leaves its own upload window through a watchdog reset, so every DTR reset reaches the
+ *     firmware as "MCUSR 0", and r2 holds whatever the firmware had in it before the reset;
+ *   Optiboot >= 4.6 clears MCUSR and passes the flags it read in r2 (6.x: WDRF alone after its
+ *     own window timed out; 8.0 keeps MCUSR and passes EXTRF|WDRF for that);
+ *   ATmegaBOOT (old Nano) leaves MCUSR alone and jumps to the firmware.
+ * So WDRF from MCUSR or r2 alone cannot tell the firmware's own hang from the bootloader's exit;
+ * the firmware's watchdog interrupt (it runs before the watchdog reset) can, and sets wdt_fired. */
+typedef struct {
+    uint8_t mcusr;     /* MCUSR as the firmware found it (0: a bootloader cleared it) */
+    uint8_t r2;        /* r2 at the reset vector */
+    uint8_t r2_valid;  /* 1: the bootloader passes its MCUSR in r2 (fw_reset_r2_valid) */
+    uint8_t wdt_fired; /* 1: the firmware's watchdog interrupt ran just before this reset */
+} fw_boot_flags_t;
+
+/* 1 when the bootloader's version word (the last flash word: Optiboot's .version, major in the
+ * high byte) is that of an Optiboot that passes the reset flags in r2 (4.6 and later). 0xFFFF
+ * (erased: no bootloader there, or ATmegaBOOT) and 4.4 do not. */
+uint8_t fw_reset_r2_valid(uint16_t boot_version_word);
+/* The reset cause to report (FW_RESET_* bits) from what the platform found at boot: WDRF only for
+ * a watchdog reset of the firmware itself, never for a bootloader leaving through its watchdog. */
+uint8_t fw_reset_classify(const fw_boot_flags_t *b);
 
 typedef struct {
     proto_config_t cfg;
