@@ -300,7 +300,7 @@ static double shape_quality(int w, int h, double count)
 /* _patch_box(): a patch's own box inside the window, in window pixels; 0 when too small. */
 static int patch_box(const int *win, const window_patch_t *p, double margin_px, int *box)
 {
-    double hb = (p->r_px > 0 ? p->r_px : 8.0) + margin_px + 4.0;
+    double hb = (p->r_px > 0 ? p->r_px : 8.0) + margin_px + 4.0 + p->extra_px;
     int a = (int)(p->pred_u_px - hb) - win[0], b = (int)(p->pred_v_px - hb) - win[1];
     int c = (int)(p->pred_u_px + hb) + 2 - win[0], d = (int)(p->pred_v_px + hb) + 2 - win[1];
     box[0] = a > 0 ? a : 0;
@@ -410,15 +410,15 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
                      int32_t mask_cap)
 {
     int32_t i, measured = 0, python = 0;
-    double rmax, half, ulo, uhi, vlo, vhi;
-    int x0, y0, x1, y1;
+    double rmax, half;
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
     ctx->result = RES_NONE;
     /* beyond int (or NaN), Python's int() raises: leave those to Python */
     if (n < 1 || n > 2 || (n == 2 && !ctx->two) || ncolours > LUT_MAX_COLOURS || !(fabs(margin_px) <= 1e8))
         return -2;
     for (i = 0; i < n; i++)
-        if (!(fabs(patches[i].pred_u_px) <= 1e8) || !(fabs(patches[i].pred_v_px) <= 1e8) || patches[i].colour < 0 ||
-            patches[i].colour >= ncolours)
+        if (!(fabs(patches[i].pred_u_px) <= 1e8) || !(fabs(patches[i].pred_v_px) <= 1e8) ||
+            !(fabs(patches[i].extra_px) <= 1e8) || patches[i].colour < 0 || patches[i].colour >= ncolours)
             return -2;
     /* sizes from the scale map; without one, from the learned area (nothing is "expected") */
     rmax = 0.0;
@@ -438,18 +438,20 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
             return -2;
     /* the window around both predictions (as _measure_window) */
     rmax = patches[0].r_px;
-    ulo = uhi = patches[0].pred_u_px;
-    vlo = vhi = patches[0].pred_v_px;
-    if (n == 2) {
-        if (patches[1].r_px > rmax) rmax = patches[1].r_px;
-        if (patches[1].pred_u_px < ulo) ulo = patches[1].pred_u_px;
-        if (patches[1].pred_u_px > uhi) uhi = patches[1].pred_u_px;
-        if (patches[1].pred_v_px < vlo) vlo = patches[1].pred_v_px;
-        if (patches[1].pred_v_px > vhi) vhi = patches[1].pred_v_px;
-    }
+    if (n == 2 && patches[1].r_px > rmax)
+        rmax = patches[1].r_px;
     half = rmax > 0 ? rmax + margin_px + 4.0 : 12.0 + margin_px;
-    x0 = (int)(ulo - half), y0 = (int)(vlo - half);
-    x1 = (int)(uhi + half) + 2, y1 = (int)(vhi + half) + 2;
+    for (i = 0; i < n; i++) { /* each patch's box, grown by its extra (a hidden disc) */
+        const window_patch_t *p = &patches[i];
+        double e = n == 2 ? p->extra_px : 0.0;
+        int a = (int)(p->pred_u_px - half - e), b = (int)(p->pred_v_px - half - e);
+        int c = (int)(p->pred_u_px + half + e), d = (int)(p->pred_v_px + half + e);
+        if (i == 0 || a < x0) x0 = a;
+        if (i == 0 || b < y0) y0 = b;
+        if (i == 0 || c > x1) x1 = c;
+        if (i == 0 || d > y1) y1 = d;
+    }
+    x1 += 2, y1 += 2;
     x0 = x0 > 0 ? x0 : 0, y0 = y0 > 0 ? y0 : 0;
     x1 = x1 < width ? x1 : width, y1 = y1 < height ? y1 : height;
     if (x1 - x0 < 3 || y1 - y0 < 3)

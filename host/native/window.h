@@ -28,6 +28,7 @@ enum {
 typedef struct {
     /* in, per frame */
     double pred_u_px, pred_v_px; /* predicted centre (pixels of the image passed) */
+    double extra_px;             /* the box grown by this (a hidden disc: _measure_window's extra) */
     double r_px;                 /* disc radius sizing the box (geometry or learned); <= 0: unknown */
     double exp_area_px;          /* area the geometry expects; <= 0: none */
     int32_t measure_colour;      /* 1: measure patch and background colours (and k); 0: use k */

@@ -65,6 +65,9 @@ class TrackerConfig:
     learn_rate: float = 0.15  # EMA weight of a new measurement in the learned model
     colour_refresh_frames: int = 4  # re-measure patch/background colours this often while tracking
     reacquire_distance_px: float = 400.0  # re-acquisition prefers the last position on this scale
+    # one disc hidden: the other one's box grows this much a frame (the plate turns about the
+    # seen disc, so the hidden one may be anywhere on a circle around it), up to that circle
+    one_disc_growth_px: float = 3.0
     seed_px: tuple[float, float] | None = None  # first lock only on a target within seed_radius_px
     seed_radius_px: float = 25.0
     roi_px: tuple[int, int, int, int] | None = None  # x, y, w, h: search only inside
@@ -133,6 +136,8 @@ class _Track:
     models: list[_PatchModel | None] | None = None  # learned per patch (kept when LOST)
     spacing_px: float | None = None  # learned disc spacing (two-patch, no geometry)
     learned: int = 0  # bumped whenever models / spacing_px change (the compiled window's copy follows)
+    hidden_frames: int = 0  # frames in a row with one disc hidden (which: ``hidden``)
+    hidden: int = 0
     last_uv: tuple[float, float] | None = None  # where it was last seen (kept when LOST)
 
 
@@ -280,6 +285,7 @@ class ScaleMap:
 
 Point = tuple[float, float]
 _MIN_SIMD_WIDTH_PX = 64
+_NO_EXTRA = (0.0, 0.0)
 # A candidate blob: (x, y, w, h, area_px, u_px, v_px, quality); x, y, w, h in mask pixels.
 Blob = tuple
 
@@ -308,15 +314,19 @@ def _shape_quality(w_px: int, h_px: int, count_px: int | None) -> float:
     return q
 
 
-def _window_box(w: int, h: int, pred: list[Point], rs: list[float],
-                margin_px: float) -> tuple[int, int, int, int] | None:
-    """The window [x0, x1) x [y0, y1) around the predicted patches (window.c lays it out alike)."""
+def _window_box(w: int, h: int, pred: list[Point], rs: list[float], margin_px: float,
+                extra: tuple[float, float]) -> tuple[int, int, int, int] | None:
+    """The window [x0, x1) x [y0, y1) around the predicted patches, each patch's box grown by
+    its ``extra`` (window.c lays it out alike)."""
     rmax = max(rs)
     half = rmax + margin_px + 4.0 if rmax > 0 else 12.0 + margin_px
     if len(pred) == 2:
         (u_a, v_a), (u_b, v_b) = pred
-        x0, y0 = max(0, int(min(u_a, u_b) - half)), max(0, int(min(v_a, v_b) - half))
-        x1, y1 = min(w, int(max(u_a, u_b) + half) + 2), min(h, int(max(v_a, v_b) + half) + 2)
+        e_a, e_b = extra
+        x0 = max(0, min(int(u_a - half - e_a), int(u_b - half - e_b)))
+        y0 = max(0, min(int(v_a - half - e_a), int(v_b - half - e_b)))
+        x1 = min(w, max(int(u_a + half + e_a), int(u_b + half + e_b)) + 2)
+        y1 = min(h, max(int(v_a + half + e_a), int(v_b + half + e_b)) + 2)
     else:
         (u_a, v_a), = pred
         x0, y0 = max(0, int(u_a - half)), max(0, int(v_a - half))
@@ -331,11 +341,11 @@ def _window_box(w: int, h: int, pred: list[Point], rs: list[float],
     return x0, y0, x1, y1
 
 
-def _patch_box(x0: int, y0: int, x1: int, y1: int, pu: float, pv: float, r: float,
-               margin_px: float) -> tuple[int, int, int, int] | None:
+def _patch_box(x0: int, y0: int, x1: int, y1: int, pu: float, pv: float, r: float, margin_px: float,
+               extra: float) -> tuple[int, int, int, int] | None:
     """A patch's own box inside the window [x0, x1) x [y0, y1), in window pixels (keeps
-    look-alikes near the other patch out); None when it is too small."""
-    hb = (r if r > 0 else 8.0) + margin_px + 4.0
+    look-alikes near the other patch out), grown by ``extra``; None when it is too small."""
+    hb = (r if r > 0 else 8.0) + margin_px + 4.0 + extra
     bx0, by0 = max(0, int(pu - hb) - x0), max(0, int(pv - hb) - y0)
     bx1, by1 = min(x1 - x0, int(pu + hb) + 2 - x0), min(y1 - y0, int(pv + hb) + 2 - y0)
     if bx1 - bx0 < 3 or by1 - by0 < 3:
@@ -561,7 +571,13 @@ class MarkerTracker:
             if tr.vel is not None and dt > 0:
                 speed_px = max(max(abs(a), abs(b)) for a, b in tr.vel) * dt
             margin = cfg.window_margin_px + 0.5 * speed_px + tr.missed * cfg.coast_growth_px
-            result = self._measure_window(img, pred, margin, tr.status is TrackStatus.TRACKING and tr.missed == 0)
+            extra = _NO_EXTRA
+            if tr.hidden_frames and len(pred) == 2:
+                (ua, va), (ub, vb) = tr.uv
+                grow = min(2.0 * math.hypot(ua - ub, va - vb), cfg.one_disc_growth_px * tr.hidden_frames)
+                extra = (grow, 0.0) if tr.hidden == 0 else (0.0, grow)
+            result = self._measure_window(img, pred, margin, tr.status is TrackStatus.TRACKING and tr.missed == 0,
+                                          extra)
             if result is not None and result.one_disc is not None and tr.status is not TrackStatus.TRACKING:
                 result = None  # one disc is not enough to confirm a new track
         acquired = False
@@ -584,7 +600,7 @@ class MarkerTracker:
             res.found = res.found and res.confidence >= cfg.accept_confidence
             tr.missed += 1
             if tr.status is not TrackStatus.LOST and tr.missed > cfg.coast_frames:
-                tr.status, tr.vel, tr.confirmed = TrackStatus.LOST, None, 0
+                tr.status, tr.vel, tr.confirmed, tr.hidden_frames = TrackStatus.LOST, None, 0, 0
             if tr.status is TrackStatus.TENTATIVE and tr.missed > 1:
                 tr.status, tr.confirmed = TrackStatus.LOST, 0
             return
@@ -595,6 +611,9 @@ class MarkerTracker:
             d = (tr.uv[hidden][0] - tr.uv[seen][0], tr.uv[hidden][1] - tr.uv[seen][1])
             fill = (uv[0][0] + d[0], uv[0][1] + d[1])
             uv = [uv[0], fill] if seen == 0 else [fill, uv[0]]
+            tr.hidden_frames, tr.hidden = tr.hidden_frames + 1, hidden
+        else:
+            tr.hidden_frames = 0
         dt = t_s - tr.t_s if tr.t_s is not None else 0.0
         consistent = tr.uv is not None and tr.status is not TrackStatus.LOST and not acquired
         if consistent and dt > 0 and len(tr.uv) == len(uv):
@@ -662,16 +681,17 @@ class MarkerTracker:
             q = min(q, _colour_match(bgr, m.bgr, cfg))
         return q
 
-    def _measure_window(self, image: np.ndarray, pred: list[Point], margin_px: float, fast: bool = False) -> TrackResult | None:
+    def _measure_window(self, image: np.ndarray, pred: list[Point], margin_px: float, fast: bool = False,
+                        extra: tuple[float, float] = (0.0, 0.0)) -> TrackResult | None:
         """Measure the patches in one small window around their predicted positions.
 
         ``fast``: the track is established, so the soft centroid may reuse the colours
-        measured a few frames ago. A patch that is missing or matches neither the
+        measured a few frames ago. ``extra`` grows each patch's box (a hidden disc). A patch that is missing or matches neither the
         geometry nor what was learned is left out: with one of two patches left the
         result is a one-disc measurement, with none it is None.
         """
         if self._frame_c is not None:
-            res = self._measure_window_native(image, pred, margin_px, fast)
+            res = self._measure_window_native(image, pred, margin_px, fast, extra)
             if res is not NotImplemented:
                 return res
         h, w = image.shape[:2]
@@ -685,14 +705,14 @@ class MarkerTracker:
             # no geometry: the learned area gives the radius (sizes only; nothing is "expected")
             rs = [math.sqrt(m.area_ratio / math.pi) if m is not None and m.area_ratio > 0 else 0.0 for m in models]
         lo_g, hi_g = self.config.area_tolerance
-        win_box = _window_box(w, h, pred, rs, margin_px)
+        win_box = _window_box(w, h, pred, rs, margin_px, extra)
         if win_box is None:
             return None
         x0, y0, x1, y1 = win_box
         win = image[y0:y1, x0:x1]
         hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
         obs = [self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pu, pv, rs[i], exps[i], margin_px, fast,
-                                   lo_g, hi_g) for i, (pu, pv) in enumerate(pred)]
+                                   lo_g, hi_g, extra[i]) for i, (pu, pv) in enumerate(pred)]
         confs = [0.0 if o is None else self._patch_confidence(o, i) for i, o in enumerate(obs)]
         return self._choose(obs, confs, pred)
 
@@ -720,8 +740,8 @@ class MarkerTracker:
             conf = min(conf, _ramp_confidence(o.area_px / o.expected_area_px, cfg.area_tolerance, cfg.area_limits))
         return min(conf, self._model_match(i, o.area_px, o.expected_area_px, o.bgr))
 
-    def _measure_window_native(self, image: np.ndarray, pred: list[Point], margin_px: float,
-                               fast: bool) -> TrackResult | None:
+    def _measure_window_native(self, image: np.ndarray, pred: list[Point], margin_px: float, fast: bool,
+                               extra: tuple[float, float]) -> TrackResult | None:
         """:meth:`_measure_window` in one compiled call (host/native/window.c), or NotImplemented
         when the call cannot (then the OpenCV path measures).
 
@@ -739,6 +759,7 @@ class MarkerTracker:
         for i in range(n):
             p = jobs[i]
             p.pred_u_px, p.pred_v_px = pred[i]
+            p.extra_px = extra[i]
             cached = kcache[i] if fast else None
             if cached is not None and cached[1] < refresh:
                 p.measure_colour = 0
@@ -746,7 +767,8 @@ class MarkerTracker:
             else:
                 p.measure_colour = 1
         h, w = image.shape[:2]
-        ret = nat.track(self._frame_c[1], w, h, image.strides[0], n, margin_px, self._mask_cap(margin_px))
+        ret = nat.track(self._frame_c[1], w, h, image.strides[0], n, margin_px,
+                        self._mask_cap(margin_px + max(extra)))
         if ret == -1:
             return None  # the window is too small
         if ret < 0:
@@ -783,7 +805,7 @@ class MarkerTracker:
                     win = image[y0:y1, x0:x1]
                     hsv = cv2.cvtColor(win, cv2.COLOR_BGR2HSV) if self._needs_hsv else win
                 o = self._measure_patch(image, win, hsv, x0, y0, x1, y1, i, pred[i][0], pred[i][1], p.r_px,
-                                        p.exp_area_px or None, margin_px, fast, *self.config.area_tolerance)
+                                        p.exp_area_px or None, margin_px, fast, *self.config.area_tolerance, extra[i])
             elif status != WIN_EMPTY:  # no contrast / no weight: the colour cache moves as in Python
                 if p.measure_colour:
                     if status == WIN_NO_WEIGHT:
@@ -814,13 +836,14 @@ class MarkerTracker:
         side = 2.0 * (r + margin_px + 4.0) + 4.0
         return int(side * side) if side <= 1024.0 else 0
 
-    def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g):
+    def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g,
+                       extra=0.0):
         """One patch in its own box inside the window: blob, soft centroid, observation.
 
         ``r`` sizes the box (from the geometry, or learned), ``exp`` is the area the
         geometry expects (None without one).
         """
-        box = _patch_box(x0, y0, x1, y1, pu, pv, r, margin_px)
+        box = _patch_box(x0, y0, x1, y1, pu, pv, r, margin_px, extra)
         if box is None:
             return None
         bx0, by0, bx1, by1 = box

@@ -79,6 +79,7 @@ typedef struct { uint8_t lo[3], hi[3]; uint8_t hsv; uint8_t wraps; uint8_t dlo[2
 void colour_prepare(colour_box_t *c);
 typedef struct {
     double pred_u_px, pred_v_px;
+    double extra_px;
     double r_px;
     double exp_area_px;
     int32_t measure_colour;

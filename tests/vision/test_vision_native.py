@@ -252,14 +252,16 @@ def test_windows_anywhere_are_measured_identically(sw_config, mismatched):
                 rr = f + rng.uniform(-40, 40, 2)
             off = rng.uniform(-90, 90, 2) * rng.uniform(0, 1)
             pred = [tuple(f + off), tuple(rr + off + rng.uniform(-3, 3, 2))]
-            margin, fast = float(rng.uniform(2, 90)), bool(rng.integers(0, 2))
+            margin, fast = float(rng.uniform(2, 60)), bool(rng.integers(0, 2))
+            grow = float(rng.uniform(0, 60)) * rng.integers(0, 2)  # a hidden disc's search, half the time
+            extra = (grow, 0.0) if rng.integers(0, 2) else (0.0, grow)
             a._bind(img)
             try:
-                ra = a._measure_window(img, pred, margin, fast)
+                ra = a._measure_window(img, pred, margin, fast, extra)
             finally:
                 a._frame_c = None
-            rb_ = b._measure_window(img, pred, margin, fast)
-            assert ra == rb_, (k, pred, margin, fast, ra, rb_)
+            rb_ = b._measure_window(img, pred, margin, fast, extra)
+            assert ra == rb_, (k, pred, margin, fast, extra, ra, rb_)
             if ra is None:
                 outcomes["none"] += 1
             else:

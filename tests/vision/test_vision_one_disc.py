@@ -121,7 +121,8 @@ def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path):
     """The sim's bench run (vision in the loop, the robot on its circle, turning all the time)
     with the rear disc covered for 2.5 s: the pose is still reported from the front disc,
     flagged (theta NaN, raised σ), placed with the estimator's heading — beyond the 1 s the
-    localiser's own last-measured heading would last — and it is where the robot really is."""
+    localiser's own last-measured heading would last — and it is where the robot really is;
+    uncovered, both discs are tracked again."""
     from host.cli import parse_args
     from host.cli.compose import compose_sim
     from host.cli.run import drive, resolve_spec
@@ -157,3 +158,9 @@ def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path):
         heading_errs.append(abs(math.remainder(heading - truth.theta_rad, 2 * math.pi)))
     assert max(errs) < 0.004, max(errs)
     assert max(heading_errs) < 0.03, max(heading_errs)
+    # uncovered, the rear disc is found again at once, although the plate turned 1.2 rad about
+    # the front one meanwhile (the hidden disc's search grew to the circle around it)
+    after = [s for s in seen if s[0] >= hidden[1] + 0.1]
+    assert len(after) >= 20
+    assert all(s[1].pose is not None and math.isfinite(s[1].pose.theta_rad) for s in after)
+    assert max(abs(math.remainder(s[1].pose.theta_rad - s[2].theta_rad, 2 * math.pi)) for s in after) < 0.02
