@@ -404,11 +404,13 @@ static void result(track_ctx_t *ctx, const window_patch_t *patches, int first, i
     ctx->result = code;
 }
 
-int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
-                     window_patch_t *patches, int32_t n, double margin_px, int32_t *win, uint8_t *masks,
-                     int32_t mask_cap)
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride, track_ctx_t *ctx,
+                     int32_t n, double margin_px)
 {
+    const colour_box_t *colours = ctx->colours;
+    int32_t ncolours = ctx->ncolours, mask_cap = ctx->mask_cap, *win = ctx->window;
+    uint8_t *lut = ctx->lut, *masks = ctx->masks;
+    window_patch_t *patches = ctx->patches;
     int32_t i, measured = 0, python = 0;
     double rmax, half;
     int x0 = 0, y0 = 0, x1 = 0, y1 = 0;

@@ -53,6 +53,14 @@ typedef struct {
  * their confidences (shape, expected area, learned area and colour) and the result (spacing,
  * jump from the prediction, one-disc choice). */
 typedef struct {
+    /* the tracker's buffers (set by host/vision/native_window.py) */
+    const colour_box_t *colours;
+    int32_t ncolours;
+    uint8_t *lut;
+    window_patch_t *patches;
+    uint8_t *masks;
+    int32_t mask_cap;
+    int32_t window[4];         /* out: x0, y0, x1, y1 */
     const double *grid;        /* metres per pixel on a coarse grid (ScaleMap), 0: unknown; NULL: no model */
     int32_t grid_rows, grid_cols;
     double grid_step_px;
@@ -83,17 +91,16 @@ enum {
     RES_PYTHON = 4  /* a patch needs Python (status WIN_GENERAL / WIN_ERROR): confidences of the others are set */
 };
 
-/* The tracking window of n (1 or 2) patches of one BGR frame (rows of `stride` bytes) around their
- * predictions, grown by margin_px, as MarkerTracker._measure_window lays it out (window[4] out:
- * x0, y0, x1, y1), each patch in its own box against ncolours (<= 4) colour boxes through `lut`
- * (32768 bytes, zeroed when the boxes change; see window.c); `masks` holds n * mask_cap bytes,
- * patch i's mask (0/255, row-major, box-sized) at i * mask_cap. Returns the number of patches
- * measured (status WIN_MEASURED), -1 when the window is too small (no measurement), -2 when the
- * call cannot do it (the caller measures with OpenCV). The result is in ctx. */
-int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
-                     window_patch_t *patches, int32_t n, double margin_px, int32_t *window, uint8_t *masks,
-                     int32_t mask_cap);
+/* The tracking window of n (1 or 2) patches (ctx->patches) of one BGR frame (rows of `stride`
+ * bytes) around their predictions, grown by margin_px, as MarkerTracker._measure_window lays it
+ * out (ctx->window), each patch in its own box against ctx->ncolours (<= 4) colour boxes through
+ * ctx->lut (32768 bytes, zeroed when the boxes change; see window.c); ctx->masks holds
+ * n * ctx->mask_cap bytes, patch i's mask (0/255, row-major, box-sized) at i * mask_cap. Returns
+ * the number of patches measured (status WIN_MEASURED), -1 when the window is too small (no
+ * measurement), -2 when the call cannot do it (the caller measures with OpenCV). The result is
+ * in ctx. (Few arguments: each costs the caller's cffi conversion, cold, in the loop.) */
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride, track_ctx_t *ctx,
+                     int32_t n, double margin_px);
 /* cv2.resize(INTER_NEAREST) of the region [x0, x0+sw) x [y0, y0+sh) to dw x dh, then per colour box
  * (n <= 4, same lut) the inRange mask (0/255) at masks + i * dw * dh. Returns the pixels inside any
  * box, -1 when the sizes are beyond this function. */

@@ -40,8 +40,9 @@ class NativeWindow:
             self.patches[i].colour = i
         # which 8x8x8 cells of BGR space are inside which box, filled in as colours are seen
         self.lut = self.ffi.new("uint8_t[]", 32768)
-        self.window = self.ffi.new("int32_t[4]")
-        self.ctx = self.ffi.new("track_ctx_t *")
+        self.ctx = ctx = self.ffi.new("track_ctx_t *")
+        ctx.colours, ctx.ncolours, ctx.lut, ctx.patches = self.colours, self.n, self.lut, self.patches
+        self.window = ctx.window  # x0, y0, x1, y1 of the last window
         self._grid: Any = None  # keeps ctx.grid's memory
         self.mask_cap = 0
         self.masks = np.zeros(0, np.uint8)
@@ -51,19 +52,22 @@ class NativeWindow:
         self._small_c: Any = None
 
     def _ensure(self, cap: int) -> None:
+        """Mask buffers of at least ``cap`` bytes per patch."""
         if cap > self.mask_cap:
             self.mask_cap = max(cap, 2 * self.mask_cap)
             self.masks = np.zeros(self.n * self.mask_cap, np.uint8)
             self._masks_c = self.ffi.from_buffer("uint8_t[]", self.masks)
+            self.ctx.masks, self.ctx.mask_cap = self._masks_c, self.mask_cap
 
     def frame(self, image: np.ndarray, ox: int, oy: int) -> tuple[Any, Any] | None:
         """(buffer, pointer to pixel (ox, oy)) of a C-contiguous BGR frame, or None (another layout).
 
         The pointer is valid while the buffer object is referenced."""
-        if not image.flags.c_contiguous:
+        try:
+            buf = self.ffi.from_buffer("uint8_t[]", image)
+        except (ValueError, BufferError, TypeError):  # "ndarray is not C-contiguous"
             return None
-        buf = self.ffi.from_buffer("uint8_t[]", image)
-        return buf, buf + (oy * image.strides[0] + 3 * ox)
+        return buf, (buf + (oy * image.strides[0] + 3 * ox) if ox or oy else buf)
 
     def set_grid(self, rows: list[list[float | None]] | None, step_px: float) -> None:
         """The scale map (metres per pixel, None: unknown) the window sizes come from."""
@@ -75,12 +79,11 @@ class NativeWindow:
         self.ctx.grid, self.ctx.grid_rows, self.ctx.grid_cols = self._grid, len(rows), len(rows[0])
         self.ctx.grid_step_px = step_px
 
-    def track(self, ptr: Any, width: int, height: int, stride: int, count: int, margin_px: float, cap: int) -> int:
+    def track(self, ptr: Any, width: int, height: int, stride: int, count: int, margin_px: float) -> int:
         """The tracking window of ``patches[:count]`` (predictions etc. filled in by the caller) in
-        the frame at ``ptr``: window_track()'s return value; the window is in :attr:`window`."""
-        self._ensure(cap)
-        return self.lib.window_track(ptr, width, height, stride, self.colours, self.n, self.lut, self.ctx, self.patches,
-                                     count, margin_px, self.window, self._masks_c, self.mask_cap)
+        the frame at ``ptr``: window_track()'s return value; the window is in :attr:`window`.
+        The caller keeps the mask buffers big enough (:meth:`_ensure`)."""
+        return self.lib.window_track(ptr, width, height, stride, self.ctx, count, margin_px)
 
     def mask(self, i: int, w: int, h: int) -> np.ndarray:
         """Patch ``i``'s mask from the last :meth:`track` (a view: valid until the next call)."""

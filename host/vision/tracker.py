@@ -471,7 +471,7 @@ class MarkerTracker:
         # the largest disc radius the scale map gives (the mask buffer is sized for it)
         g = self.scale.grid
         finest = float(np.nanmin(np.where(g > 0, g, np.nan))) if g is not None and np.any(g > 0) else None
-        self._geo_rmax = max(self._radii_m) / finest if finest else 0.0
+        self._geo_rmax = max(max(self._radii_m) / finest if finest else 0.0, 8.0)  # (8: the box of an unknown size)
         self._native_rmax = self._geo_rmax
 
     def _sync_native(self) -> None:
@@ -767,8 +767,12 @@ class MarkerTracker:
             else:
                 p.measure_colour = 1
         h, w = image.shape[:2]
-        ret = nat.track(self._frame_c[1], w, h, image.strides[0], n, margin_px,
-                        self._mask_cap(margin_px + max(extra)))
+        side = 2.0 * (self._native_rmax + margin_px + max(extra) + 4.0) + 4.0  # > a patch box's side
+        if side * side > nat.mask_cap:
+            if side > 1024.0:
+                return NotImplemented
+            nat._ensure(int(side * side) + 1)
+        ret = nat.track(self._frame_c[1], w, h, image.strides[0], n, margin_px)
         if ret == -1:
             return None  # the window is too small
         if ret < 0:
@@ -829,12 +833,6 @@ class MarkerTracker:
             front, rear = obs[0], (obs[1] if n == 2 else None)
         return TrackResult(self.marker.name, True, ctx.confidence, tr.status, (ctx.centre_u_px, ctx.centre_v_px),
                            front, rear, one_disc=one_disc)
-
-    def _mask_cap(self, margin_px: float) -> int:
-        """Mask bytes per patch for boxes at this margin (a box side is < 2 (r + margin + 4) + 4)."""
-        r = max(self._native_rmax, 8.0)
-        side = 2.0 * (r + margin_px + 4.0) + 4.0
-        return int(side * side) if side <= 1024.0 else 0
 
     def _measure_patch(self, image, win, hsv, x0, y0, x1, y1, i, pu, pv, r, exp, margin_px, fast, lo_g, hi_g,
                        extra=0.0):

@@ -96,6 +96,13 @@ typedef struct {
     double patch_bgr[3];
 } window_patch_t;
 typedef struct {
+    const colour_box_t *colours;
+    int32_t ncolours;
+    uint8_t *lut;
+    window_patch_t *patches;
+    uint8_t *masks;
+    int32_t mask_cap;
+    int32_t window[4];
     const double *grid;
     int32_t grid_rows, grid_cols;
     double grid_step_px;
@@ -115,10 +122,8 @@ typedef struct {
     double confidence;
     double centre_u_px, centre_v_px;
 } track_ctx_t;
-int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
-                     window_patch_t *patches, int32_t n, double margin_px, int32_t *window, uint8_t *masks,
-                     int32_t mask_cap);
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride, track_ctx_t *ctx,
+                     int32_t n, double margin_px);
 int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t y0, int32_t sw, int32_t sh,
                         int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
                         uint8_t *masks);
