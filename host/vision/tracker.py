@@ -136,6 +136,7 @@ class _Track:
     models: list[_PatchModel | None] | None = None  # learned per patch (kept when LOST)
     spacing_px: float | None = None  # learned disc spacing (two-patch, no geometry)
     learned: int = 0  # bumped whenever models / spacing_px change (the compiled window's copy follows)
+    learned_colour: int = 0  # ... and whenever a model is made or its colour changes
     hidden_frames: int = 0  # frames in a row with one disc hidden (which: ``hidden``)
     hidden: int = 0
     last_uv: tuple[float, float] | None = None  # where it was last seen (kept when LOST)
@@ -444,7 +445,7 @@ class MarkerTracker:
             raise RuntimeError("the compiled tracker window is not available (build it with 'make setup')")
         if self._native is not None:
             self._setup_native(self._native)
-        self._synced: tuple[object, int] | None = None  # (track, learned) the compiled copy is of
+        self._synced: tuple[object, int, int] | None = None  # (track, learned, learned_colour) copied
         self._frame_c: tuple | None = None  # (buffer, pointer at the search region's origin) during a call
 
     def _setup_native(self, nat: NativeWindow) -> None:
@@ -475,21 +476,26 @@ class MarkerTracker:
         self._native_rmax = self._geo_rmax
 
     def _sync_native(self) -> None:
-        """Copy what was learned of the target to the compiled window (when it changed)."""
+        """Copy what was learned of the target to the compiled window (what changed: the areas
+        every frame, the colours every few)."""
         tr = self.track
         ctx = self._native.ctx
         models = tr.models
-        ctx.models_known = int(models is not None)
-        for i in range(len(self.bounds)):
-            m = models[i] if models is not None else None
-            ctx.has_model[i] = int(m is not None)
+        full = self._synced is None or self._synced[0] is not tr or self._synced[2] != tr.learned_colour
+        if full:
+            ctx.models_known = int(models is not None)
+        for i, m in enumerate(models or ()):
+            if full:
+                ctx.has_model[i] = int(m is not None)
+                if m is not None:
+                    ctx.model_bgr[i] = m.bgr
             if m is not None:
                 ctx.model_area_ratio[i] = m.area_ratio
-                ctx.model_bgr[i] = list(m.bgr)
-        ctx.spacing_px = tr.spacing_px or 0.0
-        self._synced = (tr, tr.learned)
-        learned_r = [math.sqrt(m.area_ratio / math.pi) for m in (models or []) if m is not None and m.area_ratio > 0]
-        self._native_rmax = max([self._geo_rmax, *learned_r])
+        if self.scale.grid is None:  # without geometry: the learned spacing and sizes
+            ctx.spacing_px = tr.spacing_px or 0.0
+            learned_r = [math.sqrt(m.area_ratio / math.pi) for m in (models or []) if m is not None and m.area_ratio > 0]
+            self._native_rmax = max([self._geo_rmax, *learned_r])
+        self._synced = (tr, tr.learned, tr.learned_colour)
 
     # -- expected sizes (positions in search-region pixels) ---------------------------
     def _mpp(self, u: float, v: float) -> float | None:
@@ -657,10 +663,12 @@ class MarkerTracker:
             if m is None:
                 if o.bgr is not None:
                     tr.models[i] = _PatchModel(ratio, o.bgr)
+                    tr.learned_colour += 1
                 continue
             m.area_ratio += a * (ratio - m.area_ratio)
             if o.bgr is not None:
                 m.bgr = tuple(b + a * (c - b) for b, c in zip(m.bgr, o.bgr))
+                tr.learned_colour += 1
         if self._two and res.front is not None and res.rear is not None and self.scale.grid is None:
             (fu, fv), (ru, rv) = res.front.uv_px, res.rear.uv_px
             sp = math.hypot(fu - ru, fv - rv)
