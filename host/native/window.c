@@ -21,6 +21,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 #include "window.h"
 
 #define HSV_SHIFT 12
@@ -573,6 +574,7 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
         return -1;
     for (i = 0; i < n; i++)
         all_out |= (uint8_t)(LUT_OUT << (2 * i));
+    memset(masks, 0, (size_t)(n * plane));
     for (x = 0; x < dw; x++) {
         int sx = (int)floor(x * ifx);
         xofs[x] = 3 * (x0 + (sx < sw - 1 ? sx : sw - 1));
@@ -585,15 +587,13 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
             const uint8_t *px = row + xofs[x];
             uint8_t code = cell_code(px, colours, n, lut);
             int any = 0;
-            if (code == all_out) {
-                for (i = 0; i < n; i++)
-                    mrow[i * plane + x] = 0;
+            if (code == all_out) /* the common case: the masks are cleared already */
                 continue;
-            }
             for (i = 0; i < n; i++) {
                 int state = (code >> (2 * i)) & 3;
                 int in = state == LUT_IN || (state == LUT_MIXED && inside(px, &colours[i]));
-                mrow[i * plane + x] = in ? 255 : 0;
+                if (in)
+                    mrow[i * plane + x] = 255;
                 any |= in;
             }
             count += any;
