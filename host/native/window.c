@@ -601,3 +601,110 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
     }
     return count;
 }
+
+/* -- the acquisition's blobs: what cv2.findContours(RETR_EXTERNAL) + boundingRect + countNonZero
+ * give on a mask, when that is simple. 8-connected components by one raster pass with union-find
+ * (each label carries its bounding box; the smaller label, the earlier first pixel, stays the
+ * root), in findContours' order (the last first pixel first). A component inside a hole of
+ * another is not an external contour: that needs its box strictly inside the other's, and then
+ * (or beyond MASK_MAX_LABELS labels) the caller asks OpenCV instead. */
+#define MASK_MAX_LABELS 1024
+#define MASK_MAX_WIDTH 4096
+
+typedef struct {
+    int32_t parent, x0, y0, x1, y1;
+} mlabel_t;
+
+static int32_t mfind(mlabel_t *lab, int32_t a)
+{
+    while (lab[a].parent != a) {
+        lab[a].parent = lab[lab[a].parent].parent;
+        a = lab[a].parent;
+    }
+    return a;
+}
+
+static void munion(mlabel_t *lab, int32_t a, int32_t b)
+{
+    a = mfind(lab, a), b = mfind(lab, b);
+    if (a == b)
+        return;
+    if (b < a) {
+        int32_t t = a;
+        a = b, b = t;
+    }
+    lab[b].parent = a;
+    if (lab[b].x0 < lab[a].x0) lab[a].x0 = lab[b].x0;
+    if (lab[b].y0 < lab[a].y0) lab[a].y0 = lab[b].y0;
+    if (lab[b].x1 > lab[a].x1) lab[a].x1 = lab[b].x1;
+    if (lab[b].y1 > lab[a].y1) lab[a].y1 = lab[b].y1;
+}
+
+/* Blobs of a w x h 0/255 mask as (x, y, w, h, count) rows in `out` (at most max_out, boxes of one
+ * pixel left out as _blobs() does); returns their number, or -1: ask OpenCV. */
+int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out)
+{
+    static __thread mlabel_t lab[MASK_MAX_LABELS + 1];
+    static __thread int32_t rows[2][MASK_MAX_WIDTH + 2];
+    int32_t nlab = 0, x, y, i, j, nroot = 0, roots[MASK_MAX_LABELS], nout = 0;
+    int32_t *prev = rows[0], *cur = rows[1];
+    if (w > MASK_MAX_WIDTH || w < 1 || h < 1)
+        return -1;
+    memset(prev, 0, sizeof(int32_t) * (size_t)(w + 2));
+    for (y = 0; y < h; y++) {
+        const uint8_t *mrow = m + (int64_t)y * w;
+        int32_t *t;
+        for (x = 0; x < w; x++) {
+            int32_t l = 0, c;
+            if (!mrow[x]) {
+                cur[x + 1] = 0;
+                continue;
+            }
+            /* neighbours already seen: W, NW, N, NE (row buffers are offset by one) */
+            if ((c = cur[x])) l = c;
+            if ((c = prev[x])) { if (l) munion(lab, l, c); else l = c; }
+            if ((c = prev[x + 1])) { if (l) munion(lab, l, c); else l = c; }
+            if ((c = prev[x + 2])) { if (l) munion(lab, l, c); else l = c; }
+            if (!l) {
+                if (nlab >= MASK_MAX_LABELS)
+                    return -1;
+                l = ++nlab;
+                lab[l].parent = l, lab[l].x0 = lab[l].x1 = x, lab[l].y0 = lab[l].y1 = y;
+            } else {
+                int32_t r = mfind(lab, l);
+                if (x < lab[r].x0) lab[r].x0 = x;
+                if (x > lab[r].x1) lab[r].x1 = x;
+                if (y > lab[r].y1) lab[r].y1 = y;
+            }
+            cur[x + 1] = l;
+        }
+        cur[0] = 0, cur[w + 1] = 0;
+        t = prev, prev = cur, cur = t;
+    }
+    for (i = 1; i <= nlab; i++)
+        if (lab[i].parent == i)
+            roots[nroot++] = i;
+    for (i = 0; i < nroot; i++) /* a box strictly inside another: maybe in its hole */
+        for (j = 0; j < nroot; j++) {
+            const mlabel_t *a = &lab[roots[i]], *b = &lab[roots[j]];
+            if (i != j && b->x0 < a->x0 && b->y0 < a->y0 && b->x1 > a->x1 && b->y1 > a->y1)
+                return -1;
+        }
+    for (i = nroot - 1; i >= 0; i--) { /* findContours' order: the last first pixel first */
+        const mlabel_t *a = &lab[roots[i]];
+        int32_t bw = a->x1 - a->x0 + 1, bh = a->y1 - a->y0 + 1, count = 0;
+        if (bw * bh < 2)
+            continue;
+        if (nout >= max_out)
+            return -1;
+        for (y = a->y0; y <= a->y1; y++) {
+            const uint8_t *mrow = m + (int64_t)y * w;
+            for (x = a->x0; x <= a->x1; x++)
+                count += mrow[x] != 0;
+        }
+        out[5 * nout] = a->x0, out[5 * nout + 1] = a->y0, out[5 * nout + 2] = bw, out[5 * nout + 3] = bh;
+        out[5 * nout + 4] = count;
+        nout++;
+    }
+    return nout;
+}

@@ -108,6 +108,11 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
                         int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
                         uint8_t *masks);
 
+/* The blobs of a w x h 0/255 mask as findContours(RETR_EXTERNAL) + boundingRect + countNonZero
+ * (tracker.py's _blobs) give them: (x, y, w, h, count) rows in out; -1 when OpenCV must decide
+ * (a blob maybe inside another's hole, too many blobs). */
+int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out);
+
 /* OpenCV's 8-bit BGR -> HSV (H 0..179) of n pixels: for the exhaustive test against cv2.cvtColor. */
 void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n);
 #endif

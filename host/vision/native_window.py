@@ -22,6 +22,7 @@ VISION_DISABLE_ENV = "HOST_NATIVE_VISION"  # HOST_NATIVE_VISION=0: the tracker's
 # window_patch_t.status and track_ctx_t.result (window.h)
 WIN_ERROR, WIN_EMPTY, WIN_MEASURED, WIN_GENERAL, WIN_NO_CONTRAST, WIN_NO_WEIGHT = -1, 0, 1, 2, 3, 4
 RES_NONE, RES_TWO, RES_FRONT, RES_REAR, RES_PYTHON = 0, 1, 2, 3, 4
+MAX_BLOBS = 256  # more blobs in a mask than this: OpenCV separates them
 
 
 class NativeWindow:
@@ -50,6 +51,7 @@ class NativeWindow:
         self._ensure(64 * 64)
         self.small: np.ndarray | None = None  # acquisition masks (n, h, w)
         self._small_c: Any = None
+        self._blobs_out = self.ffi.new("int32_t[]", 5 * MAX_BLOBS)
 
     def _ensure(self, cap: int) -> None:
         """Mask buffers of at least ``cap`` bytes per patch."""
@@ -99,6 +101,17 @@ class NativeWindow:
                                     self._small_c) < 0:
             return None
         return self.small
+
+    def blobs(self, i: int) -> list[tuple[int, int, int, int, int]] | None:
+        """The blobs of acquisition mask ``i`` as tracker._blobs gives them, or None (OpenCV must
+        decide: a blob maybe in another's hole, or too many)."""
+        _, dh, dw = self.small.shape
+        out = self._blobs_out
+        k = self.lib.mask_blobs(self._small_c + i * dw * dh, dw, dh, out, MAX_BLOBS)
+        if k < 0:
+            return None
+        flat = self.ffi.unpack(out, 5 * k)
+        return [tuple(flat[j : j + 5]) for j in range(0, 5 * k, 5)]
 
 
 def load_window(bounds: list[HsvBounds]) -> NativeWindow | None:

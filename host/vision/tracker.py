@@ -971,7 +971,11 @@ class MarkerTracker:
             small = image if f == 1 else cv2.resize(image, (w // f, h // f), interpolation=cv2.INTER_NEAREST)
             hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV) if self._needs_hsv else small
             masks = [colour_mask(small if b.space == "bgr" else hsv, b) for b in self.bounds]
-        blobs = [self._plausible(_blobs(masks[i]), 0, 0, f, i) for i in range(len(self.bounds))]
+            raw = [_blobs(m) for m in masks]
+        else:  # the blobs too, unless OpenCV must separate them
+            raw = [self._native.blobs(i) for i in range(len(self.bounds))]
+            raw = [_blobs(masks[i]) if r is None else r for i, r in enumerate(raw)]
+        blobs = [self._plausible(raw[i], 0, 0, f, i) for i in range(len(self.bounds))]
         tr = self.track
         seed = None
         if cfg.seed_px is not None and tr.models is None:

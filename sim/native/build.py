@@ -127,6 +127,7 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
 int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t y0, int32_t sw, int32_t sh,
                         int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
                         uint8_t *masks);
+int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out);
 void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n);
 """
 WINDOW_SOURCES = [HOST_NATIVE / "window.c"]

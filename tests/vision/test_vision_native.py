@@ -281,3 +281,31 @@ def test_a_marker_driving_out_of_the_image_is_tracked_identically(sw_config):
     seen = _compare(MarkerTracker(robot, sw_config.camera, native=True),
                     MarkerTracker(robot, sw_config.camera, native=False), frames)
     assert seen["found"] >= 10 and seen["lost"] >= 5, seen
+
+
+def test_acquisition_blobs_equal_find_contours():
+    """Random masks (noise of every density, filled and ring-shaped discs): the compiled blobs
+    are findContours(RETR_EXTERNAL) + boundingRect + countNonZero's, in its order, or the call
+    declines (a blob maybe in another's hole) and OpenCV decides."""
+    from host.vision.tracker import _blobs
+
+    nat = _native(BOUNDS[:1])
+    rng = np.random.default_rng(0)
+    out = nat.ffi.new("int32_t[]", 5 * 256)
+    compiled = declined = 0
+    for trial in range(1500):
+        h, w = int(rng.integers(1, 90)), int(rng.integers(1, 130))
+        if trial % 3 == 0:
+            m = np.where(rng.random((h, w)) < rng.uniform(0, 0.6), 255, 0).astype(np.uint8)
+        else:
+            m = np.zeros((h, w), np.uint8)
+            for _ in range(int(rng.integers(0, 8))):
+                c, r = (int(rng.integers(0, w)), int(rng.integers(0, h))), int(rng.integers(0, 8))
+                cv2.circle(m, c, r, 255, -1 if trial % 3 == 1 else int(rng.integers(1, 3)))
+        k = nat.lib.mask_blobs(nat.ffi.from_buffer(m), w, h, out, 256)
+        if k < 0:
+            declined += 1
+            continue
+        compiled += 1
+        assert [tuple(out[5 * i + j] for j in range(5)) for i in range(k)] == _blobs(m), trial
+    assert compiled > 1000 and declined > 100  # both ways taken
