@@ -177,7 +177,12 @@ class VisionEstimator:
         self._r = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2])
         self._a = model.a_matrix.tolist()
         self._q_mat = np.diag(self._q_diag)
-        self._f_const_h: dict[float, np.ndarray] = {}  # the state-independent part of F, per step
+        # the state-independent part of F = I + h ∂f/∂X, linear in h: F_const(h) = I + h A
+        self._f_slope = np.zeros((7, 7))
+        self._f_slope[2, 4] = 1.0
+        self._f_slope[3:5, 3:5] = model.a_matrix
+        self._f_slope[3:5, 5:7] = np.eye(2)
+        self._f_full_step = np.eye(7) + config.max_step_s * self._f_slope  # the common h, made once
 
     # -------------------------------------------------------------- inputs
     def command_sent(self, t_s: float, duty: np.ndarray) -> None:
@@ -207,14 +212,8 @@ class VisionEstimator:
         _, _, th, v, w, _, _ = X
         d = self.d_m
         c, s = math.cos(th), math.sin(th)
-        F = self._f_const_h.get(h)
-        if F is None:
-            F = np.eye(7)
-            F[2, 4] = h
-            F[3:5, 3:5] += h * self.model.a_matrix
-            F[3:5, 5:7] = h * np.eye(2)
-            self._f_const_h[h] = F
-        F = F.copy()
+        # (not a cache keyed by h: the steps that end at a frame or a command take ever-new h)
+        F = self._f_full_step.copy() if h == self.config.max_step_s else _EYE7 + h * self._f_slope
         F[0, 2], F[0, 3], F[0, 4] = h * (-v * s - d * c * w), h * c, -h * d * s
         F[1, 2], F[1, 3], F[1, 4] = h * (v * c - d * s * w), h * s, h * d * c
         return F

@@ -150,3 +150,16 @@ def test_input_term_on_floats_equals_the_numpy_one():
         for _ in range(500):
             d = (rng.uniform(-1.4, 1.4), rng.choice([0.0, rng.uniform(-0.2, 0.2), rng.uniform(-1.4, 1.4)]))
             np.testing.assert_allclose(model.b_floats(*d), model.b_vector(np.array(d)), rtol=0, atol=1e-12)
+
+
+def test_the_filter_keeps_fixed_memory_over_a_long_run():
+    """A run of any length costs the filter the same memory: none of its containers grows with
+    the number of frames (frame and command times make ever-new step lengths, so a cache keyed
+    by the step would grow without bound: 11.6 MB an hour in `host bench memory`)."""
+
+    def sizes(est):
+        return {k: len(v) for k, v in vars(est).items() if isinstance(v, (dict, list, tuple, set))}
+
+    short, _ = _run(frames=150)
+    long, _ = _run(frames=1200)
+    assert sizes(long) == sizes(short)
