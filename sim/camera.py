@@ -396,20 +396,55 @@ class MarkerRenderer:
         names = ["front", "rear"][: len(robot.patches)] + ["centre"]
         return {n: (float(u), float(v)) for n, (u, v) in zip(names, uv)}
 
-    _ROI_DIRS = np.array([(math.cos(a), math.sin(a)) for a in np.linspace(0, 2 * math.pi, 8, endpoint=False)])
+    _ROI_DIRS = tuple((math.cos(a), math.sin(a)) for a in np.linspace(0, 2 * math.pi, 8, endpoint=False).tolist())
 
-    def _roi(self, robot: RobotMarker, poses: Sequence[Pose2D]) -> tuple[int, int, int, int] | None:
+    def _project(self, robot: RobotMarker, pose: Pose2D, poses: Sequence[Pose2D]) -> tuple[dict[str, tuple[float, float]], np.ndarray, np.ndarray]:
+        """A frame's projections of one robot, in one call: the patch points of ``pose``
+        (:meth:`marker_points_px`), the ROI's ring around each sub-pose (:meth:`_roi`) and the
+        disc centres of each sub-pose (:meth:`_paint_robot`)."""
+        z, pts = robot.height_m, self._patch_points(robot, pose)
+        ring = self._ring_points(robot, poses)
+        discs = self._disc_points(robot, poses)
+        uv = self.config.camera.floor_to_pixel(np.asarray(pts + ring + discs))
+        names = ["front", "rear"][: len(robot.patches)] + ["centre"]
+        named = {n: (float(u), float(v)) for n, (u, v) in zip(names, uv[: len(pts)].tolist())}
+        return named, uv[len(pts): len(pts) + len(ring)], uv[len(pts) + len(ring):].reshape(len(robot.patches), len(poses), 2)
+
+    @staticmethod
+    def _patch_points(robot: RobotMarker, pose: Pose2D) -> list[list[float]]:
+        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        pts = [[pose.x_m + p.offset_m * c, pose.y_m + p.offset_m * s, robot.height_m] for p in robot.patches]
+        return pts + [[pose.x_m, pose.y_m, robot.height_m]]
+
+    def _ring_points(self, robot: RobotMarker, poses: Sequence[Pose2D]) -> list[list[float]]:
+        """Eight points on a circle around each sub-pose that the whole robot lies within."""
         plate = robot.plate
         half = 0.5 * math.hypot(plate.length_m, plate.width_m) if plate else max(
             abs(p.offset_m) + p.radius_m for p in robot.patches
         )
-        # eight points on a circle around each sub-pose, projected in one call
-        centres = np.array([(p.x_m, p.y_m) for p in poses])
-        ring = (centres[:, None, :] + half * self._ROI_DIRS[None, :, :]).reshape(-1, 2)
-        uv = self.config.camera.floor_to_pixel(np.column_stack([ring, np.full(len(ring), robot.height_m)]))
+        return [[p.x_m + half * dx, p.y_m + half * dy, robot.height_m] for p in poses for dx, dy in self._ROI_DIRS]
+
+    @staticmethod
+    def _disc_points(robot: RobotMarker, poses: Sequence[Pose2D]) -> list[list[float]]:
+        """Each disc's centre at each sub-pose (disc-major)."""
+        return [[p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad), robot.height_m]
+                for patch in robot.patches for p in poses]
+
+    def marker_points_px(self, robot: RobotMarker, marker_pose: Pose2D) -> dict[str, tuple[float, float]]:
+        """Projections of the disc centres and of the patch midpoint."""
+        uv = self.config.camera.floor_to_pixel(np.asarray(self._patch_points(robot, marker_pose)))
+        names = ["front", "rear"][: len(robot.patches)] + ["centre"]
+        return {n: (float(u), float(v)) for n, (u, v) in zip(names, uv.tolist())}
+
+    def _roi(self, robot: RobotMarker, poses: Sequence[Pose2D], ring_uv: np.ndarray | None = None
+             ) -> tuple[int, int, int, int] | None:
+        """The block-aligned pixel box that holds the robot at every sub-pose (None: out of view)."""
+        if ring_uv is None:
+            ring_uv = self.config.camera.floor_to_pixel(np.asarray(self._ring_points(robot, poses)))
         pad = 3 + 3 * self.config.blur_sigma_px
-        u0, v0 = (int(v) for v in np.floor(uv.min(axis=0) - pad))
-        u1, v1 = (int(v) for v in np.ceil(uv.max(axis=0) + pad))
+        us, vs = ring_uv[:, 0].tolist(), ring_uv[:, 1].tolist()
+        u0, v0 = math.floor(min(us) - pad), math.floor(min(vs) - pad)
+        u1, v1 = math.ceil(max(us) + pad), math.ceil(max(vs) + pad)
         # JPEG works on 8×8 blocks of the full frame: keep the ROI on that grid.
         u0, v0 = max(0, (u0 // 8) * 8), max(0, (v0 // 8) * 8)
         u1, v1 = min(self.width_px, -(-u1 // 8) * 8), min(self.height_px, -(-v1 // 8) * 8)
@@ -417,7 +452,8 @@ class MarkerRenderer:
             return None
         return u0, v0, u1, v1
 
-    def _paint_robot(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
+    def _paint_robot(self, img: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D],
+                     disc_uv: np.ndarray | None = None) -> None:
         """Paint the plate and discs into ``img``, a float array covering exactly ``roi``.
 
         The plate is painted at the middle of the exposure (its edges are not measured);
@@ -427,11 +463,11 @@ class MarkerRenderer:
         u0, v0, u1, v1 = roi
         foot = self._footprint_m((u0 + u1) / 2, (v0 + v1) / 2, robot.height_m)
         mid = poses[len(poses) // 2]
-        # disc centres for every sub-pose, projected in one call
-        centres = [[(p.x_m + patch.offset_m * math.cos(p.theta_rad), p.y_m + patch.offset_m * math.sin(p.theta_rad))
-                    for p in poses] for patch in robot.patches]
-        pts = [[cx, cy, robot.height_m] for disc in centres for cx, cy in disc]
-        uv = self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
+        # disc centres for every sub-pose (disc-major), projected in one call unless given
+        pts = self._disc_points(robot, poses)
+        centres = [[(x, y) for x, y, _ in pts[i * len(poses):(i + 1) * len(poses)]] for i in range(len(robot.patches))]
+        uv = disc_uv if disc_uv is not None else \
+            self.config.camera.floor_to_pixel(np.asarray(pts)).reshape(len(robot.patches), len(poses), 2)
         h, w = v1 - v0, u1 - u0
         boxes = []
         for i, patch in enumerate(robot.patches):
@@ -522,10 +558,10 @@ class MarkerRenderer:
                 poses = [Pose2D(pose.x_m + vel[0] * t, pose.y_m + vel[1] * t, pose.theta_rad + vel[2] * t) for t in ts]
             else:
                 poses = [pose]
-            pts = self.marker_points_px(robot, pose)
+            pts, ring_uv, disc_uv = self._project(robot, pose, poses)
             truth["patch_px"][name] = {k: v for k, v in pts.items() if k != "centre"}
             truth["marker_px"][name] = pts["centre"]
-            roi = self._roi(robot, poses)
+            roi = self._roi(robot, poses, ring_uv)
             truth["visible"][name] = bool(
                 roi is not None
                 and all(0 <= u < self.width_px and 0 <= v < self.height_px for u, v in pts.values())
@@ -534,7 +570,7 @@ class MarkerRenderer:
                 continue
             u0, v0, u1, v1 = roi
             patch = self._clean_bg[v0:v1, u0:u1].copy()
-            self._paint_robot_roi(patch, roi, robot, poses)
+            self._paint_robot_roi(patch, roi, robot, poses, disc_uv)
             img[v0:v1, u0:u1] = self._finish(patch, rng)
         if cfg.webcam.any_gain:
             gains = cfg.webcam.channel_gains(capture_time_s, cfg.exposure_s)
@@ -544,9 +580,10 @@ class MarkerRenderer:
             img = cv2.LUT(img, lut.reshape(1, 256, 3))
         return Frame(image=img, capture_time_s=capture_time_s, index=index, truth=truth)
 
-    def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D]) -> None:
+    def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D],
+                         disc_uv: np.ndarray | None = None) -> None:
         """Paint into a ROI-sized float image (the clean background of that ROI), then blur."""
-        self._paint_robot(patch, roi, robot, poses)
+        self._paint_robot(patch, roi, robot, poses, disc_uv)
         if self._occluder is not None:
             u0, v0, u1, v1 = roi
             occ, lit = self._occluder[0][v0:v1, u0:u1], self._occluder[1][v0:v1, u0:u1]
