@@ -378,8 +378,9 @@ class MarkerRenderer:
 
     def _finish(self, img_f: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Noise, quantisation and JPEG of a float image (a whole frame or a block-aligned ROI)."""
-        out = img_f + self._noise(img_f.shape, rng) if self.config.noise_sigma_dn > 0 else img_f
-        out = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+        out = img_f + self._noise(img_f.shape, rng) if self.config.noise_sigma_dn > 0 else img_f.copy()
+        out += 0.5  # in place: the same operations as clip(out + 0.5, 0, 255), one array fewer each
+        out = np.clip(out, 0, 255, out=out).astype(np.uint8)
         q = self.config.jpeg_quality
         if q > 0:
             ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(q)])
@@ -472,10 +473,11 @@ class MarkerRenderer:
         boxes = []
         for i, patch in enumerate(robot.patches):
             r_px = patch.radius_m / foot + 3.0
-            bu0 = max(0, int(math.floor(uv[i, :, 0].min() - r_px)) - u0)
-            bv0 = max(0, int(math.floor(uv[i, :, 1].min() - r_px)) - v0)
-            bu1 = min(w, int(math.ceil(uv[i, :, 0].max() + r_px)) + 1 - u0)
-            bv1 = min(h, int(math.ceil(uv[i, :, 1].max() + r_px)) + 1 - v0)
+            us, vs = uv[i, :, 0].tolist(), uv[i, :, 1].tolist()  # a few points: plain min/max
+            bu0 = max(0, math.floor(min(us) - r_px) - u0)
+            bv0 = max(0, math.floor(min(vs) - r_px) - v0)
+            bu1 = min(w, math.ceil(max(us) + r_px) + 1 - u0)
+            bv1 = min(h, math.ceil(max(vs) + r_px) + 1 - v0)
             boxes.append((bu0, bv0, bu1, bv1) if bu1 > bu0 and bv1 > bv0 else None)
         if self._painter is not None:
             self._painter.paint(img, roi, robot, mid, foot, centres, boxes)
