@@ -399,11 +399,14 @@ class MarkerTracker:
     the whole frame (or ``roi_px``) again, for a blob consistent with what was learned,
     preferring the last position.
 
-    The per-frame path works on Python floats and a handful of tiny OpenCV calls: each
-    costs 2-20 µs when the code is cold (between frames the rest of the loop runs), which
-    is what bounds the loop's vision time, so the common case is one HSV conversion per
-    window and per patch inRange, boundingRect, transform, and, moments (the patch and
-    background colours behind the soft centroid are re-measured every few frames only).
+    The per-frame work is one call into the compiled window (host/native/window.c, when
+    built): in the loop this code runs cold (between frames the rest of the loop runs), where
+    each small OpenCV call from Python costs 5-15 µs whatever its size. The same measurement
+    with OpenCV calls from Python (one HSV conversion per window; per patch inRange,
+    boundingRect, transform, and, moments) is the reference and the fallback
+    (``native=False``, ``HOST_NATIVE_VISION=0``); tests/vision/test_vision_native.py holds the
+    two equal. The patch and background colours behind the soft centroid are re-measured
+    every few frames only.
     """
 
     def __init__(self, marker: RobotMarker, model: CameraModel | None, config: TrackerConfig | None = None,
