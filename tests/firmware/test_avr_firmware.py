@@ -27,8 +27,9 @@ def _lockstep(env: str):
     return clock, fw, link
 
 
-@pytest.mark.parametrize("env", ["uno", "uno_tb6612", "uno_dualpwm"])
+@pytest.mark.parametrize("env", ["uno", "uno_tb6612", "uno_dualpwm", "nanoatmega328", "nanoatmega328old"])
 def test_pwm_command_changes_the_pins(built_firmware, env):
+    """Every env's build in simavr, at the default link rate: it boots, arms, and drives its pins."""
     clock, fw, link = _lockstep(env)
     try:
         link.connect()
@@ -40,7 +41,7 @@ def test_pwm_command_changes_the_pins(built_firmware, env):
         r, l = fw.motor_duty()
         assert abs(r - 0.6) <= Q and abs(l + 0.3) <= Q, (env, r, l)
         regs = fw.regs()
-        if env == "uno":  # L298N: ENA = OC0B (D5), IN1 = D7, IN2 = D8 (PB0); ENB = OC0A, IN3 = D9, IN4 = D10
+        if env in ("uno", "nanoatmega328", "nanoatmega328old"):  # L298N: ENA = OC0B (D5), IN1 = D7, IN2 = D8 (PB0); ENB = OC0A, IN3 = D9, IN4 = D10
             assert regs["OCR0B"] == 153 and regs["OCR0A"] == 76
             assert regs["TCCR0A"] & 0xA0 == 0xA0 and not regs0["TCCR0A"] & 0xA0
             assert regs["PORTD"] >> 7 & 1 == 1 and regs["PORTB"] & 1 == 0  # right forward
