@@ -21,6 +21,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 #include "window.h"
 
 #define HSV_SHIFT 12
@@ -300,7 +301,7 @@ static double shape_quality(int w, int h, double count)
 /* _patch_box(): a patch's own box inside the window, in window pixels; 0 when too small. */
 static int patch_box(const int *win, const window_patch_t *p, double margin_px, int *box)
 {
-    double hb = (p->r_px > 0 ? p->r_px : 8.0) + margin_px + 4.0;
+    double hb = (p->r_px > 0 ? p->r_px : 8.0) + margin_px + 4.0 + p->extra_px;
     int a = (int)(p->pred_u_px - hb) - win[0], b = (int)(p->pred_v_px - hb) - win[1];
     int c = (int)(p->pred_u_px + hb) + 2 - win[0], d = (int)(p->pred_v_px + hb) + 2 - win[1];
     box[0] = a > 0 ? a : 0;
@@ -404,21 +405,23 @@ static void result(track_ctx_t *ctx, const window_patch_t *patches, int first, i
     ctx->result = code;
 }
 
-int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride,
-                     const colour_box_t *colours, int32_t ncolours, uint8_t *lut, track_ctx_t *ctx,
-                     window_patch_t *patches, int32_t n, double margin_px, int32_t *win, uint8_t *masks,
-                     int32_t mask_cap)
+int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t stride, track_ctx_t *ctx,
+                     int32_t n, double margin_px)
 {
+    const colour_box_t *colours = ctx->colours;
+    int32_t ncolours = ctx->ncolours, mask_cap = ctx->mask_cap, *win = ctx->window;
+    uint8_t *lut = ctx->lut, *masks = ctx->masks;
+    window_patch_t *patches = ctx->patches;
     int32_t i, measured = 0, python = 0;
-    double rmax, half, ulo, uhi, vlo, vhi;
-    int x0, y0, x1, y1;
+    double rmax, half;
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
     ctx->result = RES_NONE;
     /* beyond int (or NaN), Python's int() raises: leave those to Python */
     if (n < 1 || n > 2 || (n == 2 && !ctx->two) || ncolours > LUT_MAX_COLOURS || !(fabs(margin_px) <= 1e8))
         return -2;
     for (i = 0; i < n; i++)
-        if (!(fabs(patches[i].pred_u_px) <= 1e8) || !(fabs(patches[i].pred_v_px) <= 1e8) || patches[i].colour < 0 ||
-            patches[i].colour >= ncolours)
+        if (!(fabs(patches[i].pred_u_px) <= 1e8) || !(fabs(patches[i].pred_v_px) <= 1e8) ||
+            !(fabs(patches[i].extra_px) <= 1e8) || patches[i].colour < 0 || patches[i].colour >= ncolours)
             return -2;
     /* sizes from the scale map; without one, from the learned area (nothing is "expected") */
     rmax = 0.0;
@@ -438,18 +441,20 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
             return -2;
     /* the window around both predictions (as _measure_window) */
     rmax = patches[0].r_px;
-    ulo = uhi = patches[0].pred_u_px;
-    vlo = vhi = patches[0].pred_v_px;
-    if (n == 2) {
-        if (patches[1].r_px > rmax) rmax = patches[1].r_px;
-        if (patches[1].pred_u_px < ulo) ulo = patches[1].pred_u_px;
-        if (patches[1].pred_u_px > uhi) uhi = patches[1].pred_u_px;
-        if (patches[1].pred_v_px < vlo) vlo = patches[1].pred_v_px;
-        if (patches[1].pred_v_px > vhi) vhi = patches[1].pred_v_px;
-    }
+    if (n == 2 && patches[1].r_px > rmax)
+        rmax = patches[1].r_px;
     half = rmax > 0 ? rmax + margin_px + 4.0 : 12.0 + margin_px;
-    x0 = (int)(ulo - half), y0 = (int)(vlo - half);
-    x1 = (int)(uhi + half) + 2, y1 = (int)(vhi + half) + 2;
+    for (i = 0; i < n; i++) { /* each patch's box, grown by its extra (a hidden disc) */
+        const window_patch_t *p = &patches[i];
+        double e = n == 2 ? p->extra_px : 0.0;
+        int a = (int)(p->pred_u_px - half - e), b = (int)(p->pred_v_px - half - e);
+        int c = (int)(p->pred_u_px + half + e), d = (int)(p->pred_v_px + half + e);
+        if (i == 0 || a < x0) x0 = a;
+        if (i == 0 || b < y0) y0 = b;
+        if (i == 0 || c > x1) x1 = c;
+        if (i == 0 || d > y1) y1 = d;
+    }
+    x1 += 2, y1 += 2;
     x0 = x0 > 0 ? x0 : 0, y0 = y0 > 0 ? y0 : 0;
     x1 = x1 < width ? x1 : width, y1 = y1 < height ? y1 : height;
     if (x1 - x0 < 3 || y1 - y0 < 3)
@@ -569,6 +574,7 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
         return -1;
     for (i = 0; i < n; i++)
         all_out |= (uint8_t)(LUT_OUT << (2 * i));
+    memset(masks, 0, (size_t)(n * plane));
     for (x = 0; x < dw; x++) {
         int sx = (int)floor(x * ifx);
         xofs[x] = 3 * (x0 + (sx < sw - 1 ? sx : sw - 1));
@@ -581,19 +587,124 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
             const uint8_t *px = row + xofs[x];
             uint8_t code = cell_code(px, colours, n, lut);
             int any = 0;
-            if (code == all_out) {
-                for (i = 0; i < n; i++)
-                    mrow[i * plane + x] = 0;
+            if (code == all_out) /* the common case: the masks are cleared already */
                 continue;
-            }
             for (i = 0; i < n; i++) {
                 int state = (code >> (2 * i)) & 3;
                 int in = state == LUT_IN || (state == LUT_MIXED && inside(px, &colours[i]));
-                mrow[i * plane + x] = in ? 255 : 0;
+                if (in)
+                    mrow[i * plane + x] = 255;
                 any |= in;
             }
             count += any;
         }
     }
     return count;
+}
+
+/* -- the acquisition's blobs: what cv2.findContours(RETR_EXTERNAL) + boundingRect + countNonZero
+ * give on a mask, when that is simple. 8-connected components by one raster pass with union-find
+ * (each label carries its bounding box; the smaller label, the earlier first pixel, stays the
+ * root), in findContours' order (the last first pixel first). A component inside a hole of
+ * another is not an external contour: that needs its box strictly inside the other's, and then
+ * (or beyond MASK_MAX_LABELS labels) the caller asks OpenCV instead. */
+#define MASK_MAX_LABELS 1024
+#define MASK_MAX_WIDTH 4096
+
+typedef struct {
+    int32_t parent, x0, y0, x1, y1;
+} mlabel_t;
+
+static int32_t mfind(mlabel_t *lab, int32_t a)
+{
+    while (lab[a].parent != a) {
+        lab[a].parent = lab[lab[a].parent].parent;
+        a = lab[a].parent;
+    }
+    return a;
+}
+
+static void munion(mlabel_t *lab, int32_t a, int32_t b)
+{
+    a = mfind(lab, a), b = mfind(lab, b);
+    if (a == b)
+        return;
+    if (b < a) {
+        int32_t t = a;
+        a = b, b = t;
+    }
+    lab[b].parent = a;
+    if (lab[b].x0 < lab[a].x0) lab[a].x0 = lab[b].x0;
+    if (lab[b].y0 < lab[a].y0) lab[a].y0 = lab[b].y0;
+    if (lab[b].x1 > lab[a].x1) lab[a].x1 = lab[b].x1;
+    if (lab[b].y1 > lab[a].y1) lab[a].y1 = lab[b].y1;
+}
+
+/* Blobs of a w x h 0/255 mask as (x, y, w, h, count) rows in `out` (at most max_out, boxes of one
+ * pixel left out as _blobs() does); returns their number, or -1: ask OpenCV. */
+int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out)
+{
+    static __thread mlabel_t lab[MASK_MAX_LABELS + 1];
+    static __thread int32_t rows[2][MASK_MAX_WIDTH + 2];
+    int32_t nlab = 0, x, y, i, j, nroot = 0, roots[MASK_MAX_LABELS], nout = 0;
+    int32_t *prev = rows[0], *cur = rows[1];
+    if (w > MASK_MAX_WIDTH || w < 1 || h < 1)
+        return -1;
+    memset(prev, 0, sizeof(int32_t) * (size_t)(w + 2));
+    for (y = 0; y < h; y++) {
+        const uint8_t *mrow = m + (int64_t)y * w;
+        int32_t *t;
+        for (x = 0; x < w; x++) {
+            int32_t l = 0, c;
+            if (!mrow[x]) {
+                cur[x + 1] = 0;
+                continue;
+            }
+            /* neighbours already seen: W, NW, N, NE (row buffers are offset by one) */
+            if ((c = cur[x])) l = c;
+            if ((c = prev[x])) { if (l) munion(lab, l, c); else l = c; }
+            if ((c = prev[x + 1])) { if (l) munion(lab, l, c); else l = c; }
+            if ((c = prev[x + 2])) { if (l) munion(lab, l, c); else l = c; }
+            if (!l) {
+                if (nlab >= MASK_MAX_LABELS)
+                    return -1;
+                l = ++nlab;
+                lab[l].parent = l, lab[l].x0 = lab[l].x1 = x, lab[l].y0 = lab[l].y1 = y;
+            } else {
+                int32_t r = mfind(lab, l);
+                if (x < lab[r].x0) lab[r].x0 = x;
+                if (x > lab[r].x1) lab[r].x1 = x;
+                if (y > lab[r].y1) lab[r].y1 = y;
+            }
+            cur[x + 1] = l;
+        }
+        cur[0] = 0, cur[w + 1] = 0;
+        t = prev, prev = cur, cur = t;
+    }
+    for (i = 1; i <= nlab; i++)
+        if (lab[i].parent == i)
+            roots[nroot++] = i;
+    for (i = 0; i < nroot; i++) /* a box strictly inside another: maybe in its hole */
+        for (j = 0; j < nroot; j++) {
+            const mlabel_t *a = &lab[roots[i]], *b = &lab[roots[j]];
+            if (i != j && b->x0 < a->x0 && b->y0 < a->y0 && b->x1 > a->x1 && b->y1 > a->y1)
+                return -1;
+        }
+    for (i = nroot - 1; i >= 0; i--) { /* findContours' order: the last first pixel first */
+        const mlabel_t *a = &lab[roots[i]];
+        int32_t bw = a->x1 - a->x0 + 1, bh = a->y1 - a->y0 + 1, count = 0;
+        if (bw * bh < 2)
+            continue;
+        if (nout >= max_out)
+            return -1;
+        for (y = a->y0; y <= a->y1; y++) {
+            const uint8_t *mrow = m + (int64_t)y * w;
+            for (x = a->x0; x <= a->x1; x++)
+                count += mrow[x] != 0;
+        }
+        out[5 * nout] = a->x0, out[5 * nout + 1] = a->y0, out[5 * nout + 2] = bw, out[5 * nout + 3] = bh;
+        out[5 * nout + 4] = count;
+        nout++;
+    }
+    return nout;
 }
