@@ -281,14 +281,15 @@ class VisionEstimator:
             sigma = m.position_noise_m if m.position_noise_m is not None else c.position_noise_m
             r = np.diag([sigma**2, sigma**2])
         S = P[:rows, :rows] + r
-        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        S_inv = np.linalg.inv(S)  # once: the gate's distance and the gain both use it
+        d2 = float(innovation @ S_inv @ innovation)
         if d2 > c.gate_sigma**2:
             self._rejects += 1
             self.stats["rejected"] += 1
             self.accepted_in_a_row = 0
             self._anchor = (t_m, X, P)  # keep predicting, unfused
             return
-        K = P[:, :rows] @ np.linalg.inv(S)
+        K = P[:, :rows] @ S_inv
         X = tuple((np.array(X) + K @ innovation).tolist())
         P = (_EYE7 - K @ _H[:rows]) @ P
         self._anchor = (t_m, X, P)
