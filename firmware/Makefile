@@ -156,7 +156,7 @@ $(FUZZER): test/fuzz_decoder.c $(LIB_SRCS) $(HOST_PORT) test/host_port.h $(wildc
 	      -Ilib/protocol -Ilib/fwcore -Iinclude -Itest $< $(LIB_SRCS) $(HOST_PORT) -o $@
 fuzz: $(FUZZER)
 	@$(PYTHON) tools/fuzz_seeds.py lib/protocol/test_vectors.json $(BUILD)/fuzz-corpus
-	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 $(BUILD)/fuzz-corpus
+	$(FUZZER) -max_total_time=$(FUZZ_SECONDS) -max_len=256 -print_final_stats=1 -artifact_prefix=$(BUILD)/ $(BUILD)/fuzz-corpus
 
 # ---- PlatformIO: the same envs, built by PlatformIO, compared with the builds above ---------
 PIO ?= ../tools/pio.sh

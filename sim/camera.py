@@ -685,12 +685,20 @@ class SoftwareCamera:
         truth_fn: TruthFn,
         seed: int = 0,
         start_s: float | None = None,
+        render_process: bool = False,
     ) -> None:
+        """``render_process``: paint the frames in a second process (sim/render_worker.py), as a
+        webcam does on its own hardware; the same pixels, the loop's core freed of the painting."""
         self.config = config
         self.clock = clock
         self.truth_fn = truth_fn
         self.seed = int(seed)
         self.renderer = MarkerRenderer(config, seed)
+        self._worker = None
+        if render_process:
+            from sim.render_worker import RenderWorker
+
+            self._worker = RenderWorker(self.renderer)
         self._t0 = clock.now_s() if start_s is None else float(start_s)
         self._next_index = 0
         self._pending: list[_Pending] = []
@@ -744,6 +752,8 @@ class SoftwareCamera:
                 item = _Pending(k, t, truth, marker_poses, vels)
             self._last_captured = item
             self._pending.append(item)
+            if self._worker is not None:  # painted meanwhile, in the render process
+                self._worker.submit(item.index, *self._render_args(item), reference_poses=item.poses)
             # Keep the queue short: only frames not yet readable plus the newest readable one matter.
             if len(self._pending) > 64:
                 self._pending = self._pending[-64:]
@@ -759,13 +769,12 @@ class SoftwareCamera:
         self.frames_skipped += len(ready) - 1
         self._pending = [p for p in self._pending if p.index > newest.index]
         self._last_returned = newest.index
-        frame = self.renderer.render(
-            newest.capture_time_s if newest.render_time_s is None else newest.render_time_s,
-            newest.marker_poses,
-            newest.index if newest.render_index is None else newest.render_index,
-            newest.velocities,
-            reference_poses=newest.poses,
-        )
+        if self._worker is not None:
+            image, truth = self._worker.take(newest.index)
+            frame = Frame(image=image, capture_time_s=newest.capture_time_s, index=self._render_args(newest)[2],
+                          truth=dict(truth))
+        else:
+            frame = self.renderer.render(*self._render_args(newest), reference_poses=newest.poses)
         if newest.render_index is not None:
             frame.truth["duplicate_of"] = newest.render_index
         return Frame(
@@ -776,9 +785,18 @@ class SoftwareCamera:
             truth=frame.truth,
         )
 
+    @staticmethod
+    def _render_args(item: "_Pending") -> tuple:
+        """MarkerRenderer.render's arguments for a captured frame (a duplicate repeats the
+        pixels of the frame it duplicates: its time and index)."""
+        return (item.capture_time_s if item.render_time_s is None else item.render_time_s, item.marker_poses,
+                item.index if item.render_index is None else item.render_index, item.velocities)
+
     def close(self) -> None:
         self._closed = True
         self._pending.clear()
+        if self._worker is not None:
+            self._worker.close()
 
 
 class PoseHistory:

@@ -7,6 +7,7 @@ is the one place where a software camera, a simulated firmware or a plant is wir
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -194,7 +195,11 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
         except (TypeError, ValueError) as exc:
             raise CliError(f"scenario '{scenario.name}': {exc}") from None
     robot = cam_cfg.markers.robots[0].name
-    camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed)
+    # the frames are painted in a second process, as a webcam does on its own hardware (the same
+    # pixels); SIM_RENDER_PROCESS=0, or a single core, paints them in the loop's process
+    render_process = os.environ.get("SIM_RENDER_PROCESS", "1") != "0" and (os.cpu_count() or 1) > 1
+    camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed,
+                            render_process=render_process)
     if faults:
         camera = FaultyCamera(camera, faults)
     localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
