@@ -30,9 +30,6 @@ class RenderWorkerError(RuntimeError):
 
 
 def _serve(renderer, conn, ring: mmap.mmap, shape: tuple[int, ...], slots: int) -> None:  # noqa: ANN001
-    import cv2
-
-    cv2.setNumThreads(1)  # one process, one core: OpenCV's thread pool is not forked with us
     frames = np.ndarray((slots, *shape), np.uint8, buffer=ring)
     while True:
         try:
@@ -62,7 +59,17 @@ class RenderWorker:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_serve, args=(renderer, child, self._ring, self._shape, slots),
                                  name="camera render", daemon=True)
-        self._proc.start()
+        # Fork with OpenCV's thread pool stopped: a pool thread's lock, copied held into the child,
+        # would hang its first OpenCV call. The child keeps one thread (it has one core's work);
+        # this process gets its pool back after the fork.
+        import cv2
+
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            self._proc.start()
+        finally:
+            cv2.setNumThreads(threads)
         child.close()
         self._free = list(range(slots))
         self._asked: list[tuple[Any, int]] = []  # (key, slot), in the order asked
