@@ -18,6 +18,8 @@ from __future__ import annotations
 import logging
 import mmap
 import multiprocessing
+import os
+import signal
 from typing import Any, Mapping
 
 import numpy as np
@@ -30,6 +32,14 @@ class RenderWorkerError(RuntimeError):
 
 
 def _serve(renderer, conn, ring: mmap.mmap, shape: tuple[int, ...], slots: int) -> None:  # noqa: ANN001
+    # The parent decides when this ends (None, or its end of the pipe closing): Ctrl-C and SIGTERM
+    # to the process group are the parent's to handle. Nothing the parent opened stays open here
+    # (a serial port or socket must close when the parent closes it).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    keep = conn.fileno()
+    os.closerange(3, keep)
+    os.closerange(keep + 1, os.sysconf("SC_OPEN_MAX"))
     frames = np.ndarray((slots, *shape), np.uint8, buffer=ring)
     while True:
         try:
