@@ -18,6 +18,8 @@ from __future__ import annotations
 import logging
 import mmap
 import multiprocessing
+import os
+import signal
 from typing import Any, Mapping
 
 import numpy as np
@@ -30,9 +32,14 @@ class RenderWorkerError(RuntimeError):
 
 
 def _serve(renderer, conn, ring: mmap.mmap, shape: tuple[int, ...], slots: int) -> None:  # noqa: ANN001
-    import cv2
-
-    cv2.setNumThreads(1)  # one process, one core: OpenCV's thread pool is not forked with us
+    # The parent decides when this ends (None, or its end of the pipe closing): Ctrl-C and SIGTERM
+    # to the process group are the parent's to handle. Nothing the parent opened stays open here
+    # (a serial port or socket must close when the parent closes it).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    keep = conn.fileno()
+    os.closerange(3, keep)
+    os.closerange(keep + 1, os.sysconf("SC_OPEN_MAX"))
     frames = np.ndarray((slots, *shape), np.uint8, buffer=ring)
     while True:
         try:
@@ -62,7 +69,17 @@ class RenderWorker:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_serve, args=(renderer, child, self._ring, self._shape, slots),
                                  name="camera render", daemon=True)
-        self._proc.start()
+        # Fork with OpenCV's thread pool stopped: a pool thread's lock, copied held into the child,
+        # would hang its first OpenCV call. The child keeps one thread (it has one core's work);
+        # this process gets its pool back after the fork.
+        import cv2
+
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            self._proc.start()
+        finally:
+            cv2.setNumThreads(threads)
         child.close()
         self._free = list(range(slots))
         self._asked: list[tuple[Any, int]] = []  # (key, slot), in the order asked
