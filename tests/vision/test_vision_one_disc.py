@@ -117,7 +117,7 @@ class _RearDiscHidden:
         return getattr(self.camera, name)
 
 
-def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path):
+def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path, monkeypatch):
     """The sim's bench run (vision in the loop, the robot on its circle, turning all the time)
     with the rear disc covered for 2.5 s: the pose is still reported from the front disc,
     flagged (theta NaN, raised σ), placed with the estimator's heading — beyond the 1 s the
@@ -127,6 +127,7 @@ def test_one_disc_hidden_in_the_loop_uses_the_estimators_heading(tmp_path):
     from host.cli.compose import compose_sim
     from host.cli.run import drive, resolve_spec
 
+    monkeypatch.setenv("SIM_RENDER_PROCESS", "0")  # frames painted in this process (the same pixels)
     args = parse_args(["run", "--sim", "--scenario", "bench", "--duration", "6"])
     spec = resolve_spec(args)
     ends = compose_sim(spec.scenario, spec.profile, spec.gains, spec.period_s, spec.feedback, args.seed)
