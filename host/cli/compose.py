@@ -195,9 +195,10 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
         except (TypeError, ValueError) as exc:
             raise CliError(f"scenario '{scenario.name}': {exc}") from None
     robot = cam_cfg.markers.robots[0].name
-    # the frames are painted in a second process, as a webcam does on its own hardware (the same
-    # pixels); SIM_RENDER_PROCESS=0, or a single core, paints them in the loop's process
-    render_process = os.environ.get("SIM_RENDER_PROCESS", "1") != "0" and (os.cpu_count() or 1) > 1
+    # SIM_RENDER_PROCESS=1 paints the frames in a second process, as a webcam does on its own
+    # hardware (the same pixels). Off by default: on the 2-vCPU machines CI and the benches run on,
+    # a busy second vCPU slows the loop's more than the painting it takes (docs/performance.md)
+    render_process = os.environ.get("SIM_RENDER_PROCESS", "0") == "1" and (os.cpu_count() or 1) > 1
     camera = SoftwareCamera(cam_cfg, clock, lambda t: {robot: world.plant.pose_at(t)}, seed=seed,
                             render_process=render_process)
     if faults:
