@@ -185,8 +185,8 @@ class VisionEstimator:
         self._f_full_step = np.eye(7) + config.max_step_s * self._f_slope  # the common h, made once
 
     # -------------------------------------------------------------- inputs
-    def command_sent(self, t_s: float, duty: np.ndarray) -> None:
-        """Record a duty sent at ``t_s``; it acts from ``t_s + command_delay_s``."""
+    def command_sent(self, t_s: float, duty: tuple[float, float]) -> None:
+        """Record a duty (right, left) sent at ``t_s``; it acts from ``t_s + command_delay_s``."""
         self._inputs.append((t_s + self.config.command_delay_s, (float(duty[0]), float(duty[1]))))
         anchor_t = self._anchor[0] if self._anchor else t_s
         # keep what is needed to replay from the anchor (and a margin for late frames)

@@ -28,7 +28,6 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Protocol, Sequence
 
-
 from host.actuation import Actuation
 from host.control.base import ControlInput, ControlOutput, Controller
 from host.estimator import StateEstimate
