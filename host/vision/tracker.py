@@ -197,6 +197,20 @@ def _support_masks(h: int, w: int, bbox: tuple[int, int, int, int], cache: Suppo
     return masks
 
 
+def _fraction_transform(background: tuple[float, ...], patch: tuple[float, ...]) -> np.ndarray | None:
+    """The 1×4 cv2.transform kernel that maps a BGR pixel to 255 × its fraction of patch colour
+    over the background, (I − b)·d / |d|² with d = patch − background; None when the two are
+    less than 10 DN apart, or there is no background ring (no usable contrast). The 8-bit output
+    saturates to 0..255, which is exactly the clip of the fraction to [0, 1]."""
+    bm, pm = background, patch
+    d0, d1, d2 = pm[0] - bm[0], pm[1] - bm[1], pm[2] - bm[2]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    if dd < 100.0 or tuple(bm) == (0.0, 0.0, 0.0, 0.0):
+        return None
+    s = 255.0 / dd
+    return np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
+
+
 def soft_centroid(
     bgr: np.ndarray,
     blob: np.ndarray,
@@ -217,16 +231,9 @@ def soft_centroid(
     # Mean, not median: a few floor pixels in the ring shift every weight by the same
     # affine amount, which moves the centroid of a symmetric support by almost nothing,
     # and cv2.mean is 10x cheaper than np.median here.
-    bm = cv2.mean(bgr, mask=ring)
-    pm = cv2.mean(bgr, mask=blob)
-    d0, d1, d2 = pm[0] - bm[0], pm[1] - bm[1], pm[2] - bm[2]
-    dd = d0 * d0 + d1 * d1 + d2 * d2
-    if dd < 100.0 or bm == (0.0, 0.0, 0.0, 0.0):  # < 10 DN apart, or no ring: no usable contrast
+    k = _fraction_transform(cv2.mean(bgr, mask=ring), cv2.mean(bgr, mask=blob))
+    if k is None:
         return None
-    # 255 * (I - background) . d / |d|^2 as one affine transform; the 8-bit output
-    # saturates to 0..255, which is exactly the clip of the fraction to [0, 1].
-    s = 255.0 / dd
-    k = np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
     frac = cv2.bitwise_and(cv2.transform(bgr, k), support)
     m = cv2.moments(frac)
     if m["m00"] <= 0.0:
@@ -912,16 +919,10 @@ class MarkerTracker:
         else:
             # Mean, not median: a few floor pixels in the ring shift every weight by the same
             # affine amount, which moves the centroid of a symmetric support by almost nothing.
-            bm = cv2.mean(crop, mask=ring)
             pm = cv2.mean(crop, mask=mask[cy0:cy1, cx0:cx1])
-            d0, d1, d2 = pm[0] - bm[0], pm[1] - bm[1], pm[2] - bm[2]
-            dd = d0 * d0 + d1 * d1 + d2 * d2
-            if dd < 100.0 or bm == (0.0, 0.0, 0.0, 0.0):  # < 10 DN apart, or no ring: no usable contrast
+            k = _fraction_transform(cv2.mean(crop, mask=ring), pm)
+            if k is None:
                 return None
-            # 255 * (I - background) . d / |d|^2 as one affine transform; the 8-bit output
-            # saturates to 0..255, which is exactly the clip of the fraction to [0, 1].
-            s = 255.0 / dd
-            k = np.array([[d0 * s, d1 * s, d2 * s, -(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s]], np.float32)
             self._kcache[i] = (tuple(k[0].tolist()), 0, k)
             colour = (pm[0], pm[1], pm[2])
         frac = cv2.transform(crop, k)
