@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -289,6 +290,8 @@ class MarkerRenderer:
         pool = max(1 << 21, 2 * h * w * 3)
         self._noise_pool = rng.standard_normal(pool).astype(np.float32) * np.float32(config.noise_sigma_dn)
         self._bg_pool = [self._finish(self._clean_bg, rng) for _ in range(max(1, config.background_pool))]
+        # per pool background: a frame buffer painted in place and the ROIs painted on it
+        self._canvases: list[tuple[np.ndarray, list[tuple[int, int, int, int]]] | None] = [None] * len(self._bg_pool)
         self._rect_cache: dict[float, float] = {}
         self._foot_cache: dict[tuple[int, int, float], float] = {}
         self._painter = _CompiledPainter.load(self)  # None: the numpy painting below
@@ -535,7 +538,7 @@ class MarkerRenderer:
         """
         cfg = self.config
         rng = np.random.default_rng([self.seed, int(index) + 1])
-        img = self._bg_pool[int(rng.integers(0, len(self._bg_pool)))].copy()
+        img, painted = self._canvas(int(rng.integers(0, len(self._bg_pool))))
         truth: dict[str, Any] = {
             "capture_time_s": capture_time_s,
             "index": index,
@@ -574,13 +577,36 @@ class MarkerRenderer:
             patch = self._clean_bg[v0:v1, u0:u1].copy()
             self._paint_robot_roi(patch, roi, robot, poses, disc_uv)
             img[v0:v1, u0:u1] = self._finish(patch, rng)
+            painted.append(roi)
         if cfg.webcam.any_gain:
             gains = cfg.webcam.channel_gains(capture_time_s, cfg.exposure_s)
             truth["channel_gains"] = gains
             levels = np.arange(256, dtype=np.float32)
             lut = np.clip(np.stack([levels * g for g in gains], axis=-1) + 0.5, 0, 255).astype(np.uint8)
             img = cv2.LUT(img, lut.reshape(1, 256, 3))
-        return Frame(image=img, capture_time_s=capture_time_s, index=index, truth=truth)
+        image = img.view()
+        image.flags.writeable = False  # the canvas is painted again once nobody holds this frame
+        return Frame(image=image, capture_time_s=capture_time_s, index=index, truth=truth)
+
+    def _canvas(self, pool_index: int) -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
+        """A frame buffer holding background ``pool_index``, and the list to note painted ROIs in.
+
+        Copying the whole background for every frame (0.9 MB read and written) would evict
+        the loop's working set from the core's cache each frame, and make every other stage
+        slower too: a buffer nobody holds any more (no frame, view or queued recording refers to
+        it) is reused, with only the ROIs painted on it last time restored. Frames are handed
+        out read-only, so no consumer can draw on a buffer that comes back."""
+        held = self._canvases[pool_index]
+        bg = self._bg_pool[pool_index]
+        # references: the list's tuple, and getrefcount's argument; any more is a frame or a view
+        if held is None or sys.getrefcount(held[0]) > 2:
+            held = self._canvases[pool_index] = (bg.copy(), [])
+        else:
+            img, painted = held
+            for u0, v0, u1, v1 in painted:
+                img[v0:v1, u0:u1] = bg[v0:v1, u0:u1]
+            painted.clear()
+        return held
 
     def _paint_robot_roi(self, patch: np.ndarray, roi: tuple[int, int, int, int], robot: RobotMarker, poses: Sequence[Pose2D],
                          disc_uv: np.ndarray | None = None) -> None:

@@ -276,10 +276,13 @@ class CameraModel:
     floor: FloorPose
     _r: np.ndarray = field(init=False, repr=False, compare=False)
     _c: np.ndarray = field(init=False, repr=False, compare=False)
+    _plane_floats: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_r", self.floor.rotation)
         object.__setattr__(self, "_c", self.floor.camera_position_m)
+        # R's nine entries row by row, then the camera centre: points_to_plane's plain floats
+        object.__setattr__(self, "_plane_floats", tuple(self._r.ravel().tolist()) + tuple(self._c.tolist()))
 
     @property
     def width_px(self) -> int:
@@ -319,6 +322,22 @@ class CameraModel:
     def pixel_to_floor(self, uv_px: np.ndarray, z_m: float = 0.0) -> np.ndarray:
         """Distorted pixels (N×2) → floor x, y (N×2) of the points on the plane at height z_m."""
         return self.normalised_to_plane(self.undistort_normalised(uv_px), z_m)
+
+    def points_to_plane(self, uv_px: list[tuple[float, float]], z_m: float) -> list[tuple[float, float] | None]:
+        """:meth:`pixel_to_floor` for a few points on plain floats (None: the ray misses the plane).
+
+        The localiser's per-frame path: on two points, the dozen numpy calls of the array
+        version cost ten times the arithmetic, more still with the caches cold from a frame.
+        The same rays and the same intersection, to the last bits of a different summation order.
+        """
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, cx, cy, cz = self._plane_floats
+        out: list[tuple[float, float] | None] = []
+        for xn, yn in self.undistort_normalised(np.asarray(uv_px, dtype=float)).tolist():
+            # the ray (xn, yn, 1) in the floor frame: R^T d
+            dx, dy, dz = xn * r00 + yn * r10 + r20, xn * r01 + yn * r11 + r21, xn * r02 + yn * r12 + r22
+            s = (z_m - cz) / dz if dz != 0.0 else math.nan
+            out.append((cx + s * dx, cy + s * dy) if s > 0.0 and math.isfinite(s) else None)
+        return out
 
     def metres_per_pixel(self, uv_px: tuple[float, float], z_m: float) -> float:
         """Local isotropic scale (√|det J|) of the pixel → plane map at a pixel, in m/px."""

@@ -114,15 +114,16 @@ class Localiser:
         if res.one_disc is not None and robot.rear is not None:
             return self._one_disc(robot, res, t_s)
         if res.rear is None:
-            (x, y), = self.model.pixel_to_floor(np.array([res.front.uv_px]), robot.height_m)
-            if not (math.isfinite(x) and math.isfinite(y)):
+            point, = self.model.points_to_plane([res.front.uv_px], robot.height_m)
+            if point is None:
                 return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
-            pose = Pose2D(float(x), float(y), float("nan"))
+            x, y = point
+            pose = Pose2D(x, y, float("nan"))
             return Localisation(res, PoseMeasurement(t_s, pose, res.confidence, robot.name, res.centre_px), (x, y))
-        pts = self.model.pixel_to_floor(np.array([res.front.uv_px, res.rear.uv_px]), robot.height_m)
-        (fx, fy), (rx, ry) = pts
-        if not np.all(np.isfinite(pts)):
+        front_m, rear_m = self.model.points_to_plane([res.front.uv_px, res.rear.uv_px], robot.height_m)
+        if front_m is None or rear_m is None:
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
+        (fx, fy), (rx, ry) = front_m, rear_m
         # The patch midpoint is the marker's centre only if the patches sit symmetrically
         # about it; use the configured offsets so asymmetric layouts stay exact.
         f_off, r_off = robot.front.offset_m, robot.rear.offset_m
@@ -131,20 +132,21 @@ class Localiser:
         w = -r_off / (f_off - r_off) if f_off != r_off else 0.5  # marker centre between the patches
         mx, my = rx + w * (fx - rx), ry + w * (fy - ry)
         cx, cy = mx + robot.reference_offset_m * c, my + robot.reference_offset_m * s
-        pose = Pose2D(float(cx), float(cy), float(theta))
+        pose = Pose2D(cx, cy, theta)
         meas = PoseMeasurement(t_s, pose, res.confidence, robot.name, res.centre_px)
         if res.confidence >= 0.5:
             self._remember_heading(robot.name, t_s, theta)
-        return Localisation(res, meas, (float(fx), float(fy)), (float(rx), float(ry)))
+        return Localisation(res, meas, front_m, rear_m)
 
     def _one_disc(self, robot: RobotMarker, res: TrackResult, t_s: float) -> Localisation:
         """Position from the one visible disc, its offset and a predicted heading (theta NaN)."""
         front = res.one_disc == "front"
         obs, patch = (res.front, robot.front) if front else (res.rear, robot.rear)
         heading = self._heading_at(robot.name, t_s)
-        (dx, dy), = self.model.pixel_to_floor(np.array([obs.uv_px]), robot.height_m)
-        if heading is None or not (math.isfinite(dx) and math.isfinite(dy)):
+        disc_m, = self.model.points_to_plane([obs.uv_px], robot.height_m)
+        if heading is None or disc_m is None:
             return Localisation(res, PoseMeasurement(t_s, None, 0.0, robot.name, res.centre_px))
+        dx, dy = disc_m
         theta, sigma_th = heading
         c, s = math.cos(theta), math.sin(theta)
         f_off, r_off = robot.front.offset_m, robot.rear.offset_m
@@ -154,11 +156,10 @@ class Localiser:
         cx, cy = dx + lever * c, dy + lever * s
         cfg = self.one_disc
         sigma = math.hypot(cfg.base_noise_m, abs(lever) * sigma_th)
-        pose = Pose2D(float(cx), float(cy), float("nan"))
+        pose = Pose2D(cx, cy, float("nan"))
         conf = min(res.confidence, cfg.confidence)
         meas = PoseMeasurement(t_s, pose, conf, robot.name, res.centre_px, position_noise_m=sigma)
-        disc = (float(dx), float(dy))
-        return Localisation(res, meas, disc if front else None, None if front else disc)
+        return Localisation(res, meas, disc_m if front else None, None if front else disc_m)
 
 
 def load_localiser(

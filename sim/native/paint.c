@@ -38,17 +38,27 @@ static void composite(float *px, float cov, float gain, const float *bgr)
 
 void paint_plate(const paint_view_t *v, float *img, const paint_plate_t *p)
 {
+    /* the structs' fields in locals: img's stores could alias them, which would make the
+     * compiler reload every field for every pixel */
+    const float mid_x = p->mid_x, mid_y = p->mid_y, cos_t = p->cos_t, sin_t = p->sin_t;
+    const float minus_sin_t = p->minus_sin_t, half_length = p->half_length, half_width = p->half_width;
+    const float inv_foot = v->inv_foot;
+    const float bgr[3] = {p->bgr[0], p->bgr[1], p->bgr[2]};
+    const int w = v->w;
     int row, col;
     for (row = 0; row < v->h; row++) {
-        for (col = 0; col < v->w; col++) {
-            float x, y, dx, dy, along, across, cov;
-            plane_point(v, row, col, &x, &y);
-            dx = x - p->mid_x;
-            dy = y - p->mid_y;
-            along = p->cos_t * dx + p->sin_t * dy;
-            across = p->minus_sin_t * dx + p->cos_t * dy;
-            cov = ramp(p->half_length - fabsf(along), v->inv_foot) * ramp(p->half_width - fabsf(across), v->inv_foot);
-            composite(img + 3 * (row * v->w + col), cov, v->gain[(v->v0 + row) * v->frame_w + v->u0 + col], p->bgr);
+        const int frame_row = (v->v0 + row) * v->frame_w + v->u0;
+        const float *px_x = v->plane_x + frame_row, *px_y = v->plane_y + frame_row, *gain = v->gain + frame_row;
+        float *out = img + 3 * row * w;
+        for (col = 0; col < w; col++) {
+            const float dx = px_x[col] - mid_x, dy = px_y[col] - mid_y;
+            const float along = cos_t * dx + sin_t * dy;
+            const float across = minus_sin_t * dx + cos_t * dy;
+            const float cov = ramp(half_length - fabsf(along), inv_foot) * ramp(half_width - fabsf(across), inv_foot);
+            /* cov 0 leaves the pixel's bits as they are (x (1 - 0) + 0 (bgr gain) = x): most of
+             * the ROI is outside the plate */
+            if (cov != 0.0f)
+                composite(out + 3 * col, cov, gain[col], bgr);
         }
     }
 }

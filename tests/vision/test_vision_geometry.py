@@ -113,7 +113,7 @@ def test_metres_per_pixel_matches_the_bench_geometry(bench_model):
     assert math.isclose(mpp, 1.43 / 458, rel_tol=0.03)
 
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 
@@ -134,3 +134,26 @@ def test_pixel_to_floor_inverts_projection_for_any_mounting(bench_model, cam_x, 
     xy = model.pixel_to_floor(np.array([[u, v]]), z)
     back = model.floor_to_pixel(np.array([[xy[0, 0], xy[0, 1], z]]))
     assert np.allclose(back, [[u, v]], atol=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@example(cam_z=1.0, tilt=1.4, roll=0.0, u=320.0, v=0.0, z=0.0)  # the top row looks above the horizon
+@given(
+    cam_z=st.floats(0.8, 2.5),
+    tilt=st.floats(-1.4, 1.4),  # far enough that some rays pass above the horizon
+    roll=st.floats(-0.3, 0.3),
+    u=st.floats(0, 639),
+    v=st.floats(0, 479),
+    z=st.floats(0.0, 0.15),
+)
+def test_the_localisers_plain_float_path_is_the_array_path(bench_model, cam_z, tilt, roll, u, v, z):
+    """points_to_plane (the per-frame path) gives pixel_to_floor's points, and None where a ray
+    never reaches the plane in front of the camera."""
+    model = CameraModel(bench_model.intrinsics, FloorPose.looking_down((0.1, -0.2, cam_z), tilt, roll))
+    uv = [(u, v), (639.0 - u, 479.0 - v)]
+    arrays = model.pixel_to_floor(np.array(uv), z)
+    for point, row in zip(model.points_to_plane(uv, z), arrays):
+        if not np.all(np.isfinite(row)):
+            assert point is None
+        else:
+            assert point is not None and max(abs(point[0] - row[0]), abs(point[1] - row[1])) <= 1e-12 * (1 + abs(row).max())
