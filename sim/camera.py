@@ -17,8 +17,9 @@ Speed (≥ 500 frames/s at 640×480; ~1000 measured): the static background is r
 once, with a small pool of independently noised + JPEG-compressed copies (so the noise
 away from the markers repeats every few frames); per frame only the region around each
 marker is rendered, noised with fresh noise and JPEG-compressed on the 8×8 block grid,
-and pasted into a copy of a pool background. Per-frame randomness comes from ``(seed, frame index)``
-so a frame's pixels do not depend on which other frames were read.
+and pasted into a pool background (a reused buffer: :meth:`MarkerRenderer._canvas`). Per-frame
+randomness comes from ``(seed, frame index)`` (:class:`FrameRandom`) so a frame's pixels do not
+depend on which other frames were read.
 
 A real webcam's faults (:class:`WebcamFaults`, scenario keys ``sim.webcam``; each off by
 default, ``bench_realistic`` turns on all): auto-exposure hunting and white-balance drift
@@ -253,6 +254,41 @@ def with_webcam_faults(cfg: SoftwareCameraConfig, faults: WebcamFaults,
     return cfg.with_(**changes)
 
 
+# ------------------------------------------------------------------ per-frame random
+_U64 = (1 << 64) - 1
+
+
+def _splitmix64(x: int) -> int:
+    """SplitMix64's output function (Steele, Lea & Flood 2014): a 64-bit mix that passes BigCrush."""
+    x = (x + 0x9E3779B97F4A7C15) & _U64
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _U64
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _U64
+    return x ^ (x >> 31)
+
+
+class FrameRandom:
+    """Counter-based random numbers for one frame, keyed by (seed, frame index, ...): a frame's
+    randomness does not depend on which other frames were made or read. A numpy Generator
+    seeded per frame would do the same at ten times the cost (its seed hashing is ~8 µs)."""
+
+    __slots__ = ("_key", "_counter")
+
+    def __init__(self, *key: int) -> None:
+        k = 0
+        for part in key:
+            k = _splitmix64(k ^ (int(part) & _U64))
+        self._key, self._counter = k, 0
+
+    def random(self) -> float:
+        """A uniform float in [0, 1) (53 random bits)."""
+        self._counter += 1
+        return (_splitmix64(self._key ^ (self._counter * 0xD1B54A32D192ED03 & _U64)) >> 11) * (1.0 / (1 << 53))
+
+    def integers(self, low: int, high: int) -> int:
+        """A uniform integer in [low, high) (numpy Generator's signature, for the set-up's shared code)."""
+        return low + min(int(self.random() * (high - low)), high - low - 1)
+
+
 # --------------------------------------------------------------------------- renderer
 def _ramp(signed_distance_m: np.ndarray, footprint_m: float) -> np.ndarray:
     """Area coverage of a pixel whose centre is ``signed_distance`` inside an edge."""
@@ -374,12 +410,12 @@ class MarkerRenderer:
             return (_ramp(size[0] / 2 - np.abs(lx), foot) * _ramp(size[1] / 2 - np.abs(ly), foot)).astype(np.float32)
         raise ValueError(f"distractor shape must be 'disc' or 'rect', got '{shape}'")
 
-    def _noise(self, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-        n = int(np.prod(shape))
+    def _noise(self, shape: tuple[int, ...], rng: "np.random.Generator | FrameRandom") -> np.ndarray:
+        n = math.prod(shape)
         start = int(rng.integers(0, self._noise_pool.size - n))
         return self._noise_pool[start : start + n].reshape(shape)
 
-    def _finish(self, img_f: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _finish(self, img_f: np.ndarray, rng: "np.random.Generator | FrameRandom") -> np.ndarray:
         """Noise, quantisation and JPEG of a float image (a whole frame or a block-aligned ROI)."""
         out = img_f + self._noise(img_f.shape, rng) if self.config.noise_sigma_dn > 0 else img_f.copy()
         out += 0.5  # in place: the same operations as clip(out + 0.5, 0, 255), one array fewer each
@@ -537,8 +573,8 @@ class MarkerRenderer:
         ``velocities`` (name → (ẋ, ẏ, θ̇)) smear the marker over the exposure.
         """
         cfg = self.config
-        rng = np.random.default_rng([self.seed, int(index) + 1])
-        img, painted = self._canvas(int(rng.integers(0, len(self._bg_pool))))
+        rng = FrameRandom(self.seed, int(index) + 1)
+        img, painted = self._canvas(rng.integers(0, len(self._bg_pool)))
         truth: dict[str, Any] = {
             "capture_time_s": capture_time_s,
             "index": index,
@@ -762,7 +798,7 @@ class SoftwareCamera:
                     dth = math.atan2(math.sin(mp.theta_rad - prev[1].theta_rad), math.cos(mp.theta_rad - prev[1].theta_rad))
                     vels[name] = ((mp.x_m - prev[1].x_m) / dt, (mp.y_m - prev[1].y_m) / dt, dth / dt)
                 self._last_pose[name] = (t, mp)
-            rng = np.random.default_rng([self.seed, k, 0xD40])
+            rng = FrameRandom(self.seed, k, 0xD40)
             if self.config.drop_probability > 0 and rng.random() < self.config.drop_probability:
                 self.frames_dropped += 1
                 continue

@@ -13,7 +13,11 @@
  *    tables rounded by cvRound; tests/vision/test_vision_native.py compares all 2^24 colours;
  *  - cv2.mean(img, mask) = the integer sum times (1.0 / count);
  *  - cv2.transform with a 1x4 float matrix on 8UC3 = saturate_cast<uchar>(m0*b + m1*g + m2*r + m3)
- *    in float (cvRound: round half to even), left to right, no FMA (-ffp-contract=off);
+ *    in float (cvRound: round half to even), left to right. OpenCV's build for AVX2 CPUs
+ *    contracts that to fma(m2, r, fma(m0, b, m1*g)) + m3 (the only order of the fused forms
+ *    that matched cv2 on all of 3 x 10^7 random pixels), its baseline build does not: which one
+ *    this CPU runs is asked of OpenCV once (native_window.py) and set in transform_fma. The
+ *    file is compiled -ffp-contract=off, so the fused form is only where it is written;
  *  - cv2.moments of an 8-bit image = exact integer sums;
  *  - cv2.resize(INTER_NEAREST): source index min(floor(i * (1 / (dst / src))), src - 1).
  * The support ellipse of the soft centroid is analytic here and in Python alike.
@@ -148,16 +152,37 @@ static inline uint8_t saturate_u8(float v)
     return (uint8_t)(iv < 0 ? 0 : (iv > 255 ? 255 : iv));
 }
 
+/* cv2.transform's 8-bit result for one pixel, in its two roundings (see the top of the file) */
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+__attribute__((target("fma"))) /* fmaf as one instruction: only called where OpenCV used it */
+#endif
+static uint8_t fraction_fused(const float *k, const uint8_t *px)
+{
+    return saturate_u8(fmaf(k[2], (float)px[2], fmaf(k[0], (float)px[0], k[1] * (float)px[1])) + k[3]);
+}
+
+static inline uint8_t fraction_plain(const float *k, const uint8_t *px)
+{
+    return saturate_u8(k[0] * (float)px[0] + k[1] * (float)px[1] + k[2] * (float)px[2] + k[3]);
+}
+
+void window_transform(const uint8_t *bgr, int64_t n, const float *k, int32_t fma, uint8_t *out)
+{
+    int64_t i;
+    for (i = 0; i < n; i++)
+        out[i] = fma ? fraction_fused(k, bgr + 3 * i) : fraction_plain(k, bgr + 3 * i);
+}
+
 /* The blob's box + a 4 px ring (clipped to the patch box): colours, projection, moments. */
 static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t *p, const uint8_t *mask, int mw,
-                             int mh)
+                             int mh, int fma)
 {
     int cx0 = p->bx - 4 < 0 ? 0 : p->bx - 4, cy0 = p->by - 4 < 0 ? 0 : p->by - 4;
     int cx1 = p->bx + p->bw + 4 > mw ? mw : p->bx + p->bw + 4, cy1 = p->by + p->bh + 4 > mh ? mh : p->by + p->bh + 4;
     int cw = cx1 - cx0, ch = cy1 - cy0, x, y;
     double dx2[MAX_CROP], dy2[MAX_CROP];
     int64_t m00 = 0, m10 = 0, m01 = 0;
-    float k0, k1, k2, k3;
+    float k[4];
     if (cw > MAX_CROP || ch > MAX_CROP) {
         p->status = WIN_ERROR;
         return;
@@ -196,7 +221,7 @@ static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t 
         p->k[3] = (float)(-(bm[0] * d0 + bm[1] * d1 + bm[2] * d2) * s);
         p->patch_bgr[0] = pm[0], p->patch_bgr[1] = pm[1], p->patch_bgr[2] = pm[2];
     }
-    k0 = p->k[0], k1 = p->k[1], k2 = p->k[2], k3 = p->k[3];
+    k[0] = p->k[0], k[1] = p->k[1], k[2] = p->k[2], k[3] = p->k[3];
     for (y = 0; y < ch; y++) {
         const uint8_t *px = img + (int64_t)(p->y0 + cy0 + y) * stride + 3 * (int64_t)(p->x0 + cx0);
         int64_t row_sum = 0, row_x = 0;
@@ -204,7 +229,7 @@ static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t 
             int f;
             if (dy2[y] + dx2[x] > 1.0)
                 continue;
-            f = saturate_u8(k0 * (float)px[0] + k1 * (float)px[1] + k2 * (float)px[2] + k3);
+            f = fma ? fraction_fused(k, px) : fraction_plain(k, px);
             row_sum += f;
             row_x += (int64_t)x * f;
         }
@@ -514,7 +539,7 @@ int32_t window_track(const uint8_t *img, int32_t width, int32_t height, int64_t 
                 continue;
             }
         }
-        soft_observation(img, stride, p, mask, w, h);
+        soft_observation(img, stride, p, mask, w, h, ctx->transform_fma);
         if (p->status == WIN_ERROR)
             python = 1;
         if (p->status != WIN_MEASURED)

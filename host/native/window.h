@@ -68,6 +68,7 @@ typedef struct {
     double radius_m[2];
     double spacing_m;
     int32_t two;               /* a two-disc marker */
+    int32_t transform_fma;     /* cv2.transform's rounding: 1 fused multiply-adds (its AVX2 build), 0 plain */
     double accept_confidence, tentative_confidence, max_jump_px;
     double spacing_tolerance, spacing_limit; /* the limit for the geometry's or the learned spacing */
     double learned_area_lo, learned_area_hi, chroma_limit, brightness_lo, brightness_hi;
@@ -112,6 +113,10 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
  * (tracker.py's _blobs) give them: (x, y, w, h, count) rows in out; -1 when OpenCV must decide
  * (a blob maybe inside another's hole, too many blobs). */
 int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out);
+
+/* cv2.transform of n BGR pixels with the 1x4 matrix k to 8 bits, fused (1) or plain (0): what the
+ * soft centroid weighs pixels with; host/vision/native_window.py asks OpenCV which one it does. */
+void window_transform(const uint8_t *bgr, int64_t n, const float *k, int32_t fma, uint8_t *out);
 
 /* OpenCV's 8-bit BGR -> HSV (H 0..179) of n pixels: for the exhaustive test against cv2.cvtColor. */
 void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n);

@@ -9,9 +9,12 @@ tests/vision/test_vision_native.py holds the two to the same results.
 
 from __future__ import annotations
 
+import functools
+import logging
 import os
 from typing import Any
 
+import cv2
 import numpy as np
 
 from host.native import DISABLE_ENV, load_compiled
@@ -23,6 +26,8 @@ VISION_DISABLE_ENV = "HOST_NATIVE_VISION"  # HOST_NATIVE_VISION=0: the tracker's
 WIN_ERROR, WIN_EMPTY, WIN_MEASURED, WIN_GENERAL, WIN_NO_CONTRAST, WIN_NO_WEIGHT = -1, 0, 1, 2, 3, 4
 RES_NONE, RES_TWO, RES_FRONT, RES_REAR, RES_PYTHON = 0, 1, 2, 3, 4
 MAX_BLOBS = 256  # more blobs in a mask than this: OpenCV separates them
+
+log = logging.getLogger(__name__)
 
 
 class NativeWindow:
@@ -114,6 +119,54 @@ class NativeWindow:
         return [tuple(flat[j : j + 5]) for j in range(0, 5 * k, 5)]
 
 
+def transform(mod: Any, bgr: np.ndarray, k: np.ndarray, fused: bool) -> np.ndarray:
+    """window.c's cv2.transform (1x4 float matrix ``k``, BGR uint8 pixels → uint8), fused or plain."""
+    px = np.ascontiguousarray(bgr, np.uint8).reshape(-1, 3)
+    out = np.empty(len(px), np.uint8)
+    ffi = mod.ffi
+    mod.lib.window_transform(ffi.from_buffer("uint8_t[]", px), len(px),
+                             ffi.new("float[4]", [float(v) for v in np.asarray(k, np.float32).ravel()]), int(fused),
+                             ffi.from_buffer("uint8_t[]", out))
+    return out
+
+
+# (soft-centroid-like 1x4 matrix, BGR pixel) pairs whose 8-bit weight the plain and the fused
+# rounding give differently (one pixel in ~10^6 is such a tie; found with window_transform by
+# random search over 2.4 x 10^7 pixels; tests/vision/test_vision_native.py checks they still part)
+TRANSFORM_TIES = (
+    ((1.2123743295669556, -1.5707776546478271, 2.0506491661071777, -7.214479923248291), (137, 255, 181)),
+    ((1.2123743295669556, -1.5707776546478271, 2.0506491661071777, -7.214479923248291), (4, 30, 59)),
+    ((2.3441689014434814, -0.7580525279045105, -2.6615822315216064, -271.2728576660156), (148, 6, 10)),
+    ((2.3441689014434814, -0.7580525279045105, -2.6615822315216064, -271.2728576660156), (193, 34, 24)),
+    ((2.0872511863708496, -0.09842544794082642, -1.691849946975708, 262.979736328125), (85, 78, 194)),
+    ((2.0872511863708496, -0.09842544794082642, -1.691849946975708, 262.979736328125), (18, 213, 149)),
+    ((-2.3284499645233154, 2.172477960586548, -0.8360105156898499, 4.743795871734619), (147, 251, 157)),
+    ((-2.3284499645233154, 2.172477960586548, -0.8360105156898499, 4.743795871734619), (56, 163, 49)),
+    ((2.5600669384002686, 1.785521388053894, -0.02759951911866665, -428.4989318847656), (246, 15, 129)),
+    ((2.5600669384002686, 1.785521388053894, -0.02759951911866665, -428.4989318847656), (127, 107, 79)),
+    ((0.8802168965339661, 1.2869306802749634, 1.894188642501831, -561.8598022460938), (42, 115, 242)),
+    ((0.8802168965339661, 1.2869306802749634, 1.894188642501831, -561.8598022460938), (158, 229, 193)),
+)
+
+
+@functools.lru_cache(maxsize=None)
+def opencv_transform_fused(mod: Any) -> bool | None:
+    """Whether this process's cv2.transform rounds with fused multiply-adds (OpenCV's AVX2 build
+    on a CPU that has them: True) or plainly (False); None if it does neither (the window then
+    stays off and the tracker measures with OpenCV calls). Asked once per process, of the ties."""
+    fits = {True: True, False: True}
+    for k, bgr in TRANSFORM_TIES:
+        kernel, pixel = np.array([k], np.float32), np.array([[bgr]], np.uint8)
+        want = cv2.transform(pixel, kernel).ravel()
+        for fused in fits:
+            fits[fused] = fits[fused] and np.array_equal(transform(mod, pixel, kernel, fused), want)
+    if fits[True] != fits[False]:
+        return fits[True]
+    log.warning("OpenCV's cv2.transform rounds neither as window.c's plain nor as its fused form: "
+                "the tracker measures with OpenCV calls")
+    return None
+
+
 def load_window(bounds: list[HsvBounds]) -> NativeWindow | None:
     """A :class:`NativeWindow` for these colour bounds, or None (see the module docstring)."""
     if os.environ.get(VISION_DISABLE_ENV, "1") == "0":
@@ -121,4 +174,9 @@ def load_window(bounds: list[HsvBounds]) -> NativeWindow | None:
     mod = load_compiled("host.native._host_native", DISABLE_ENV, "the tracker measures with OpenCV calls")
     if mod is None or not hasattr(mod.lib, "window_track") or not 1 <= len(bounds) <= 4:
         return None
-    return NativeWindow(mod, bounds)
+    fused = opencv_transform_fused(mod)
+    if fused is None:
+        return None
+    window = NativeWindow(mod, bounds)
+    window.ctx.transform_fma = int(fused)
+    return window

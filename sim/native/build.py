@@ -110,6 +110,7 @@ typedef struct {
     double radius_m[2];
     double spacing_m;
     int32_t two;
+    int32_t transform_fma;
     double accept_confidence, tentative_confidence, max_jump_px;
     double spacing_tolerance, spacing_limit;
     double learned_area_lo, learned_area_hi, chroma_limit, brightness_lo, brightness_hi;
@@ -128,6 +129,7 @@ int64_t subsample_masks(const uint8_t *img, int64_t stride, int32_t x0, int32_t 
                         int32_t dw, int32_t dh, const colour_box_t *colours, int32_t n, uint8_t *lut,
                         uint8_t *masks);
 int32_t mask_blobs(const uint8_t *m, int32_t w, int32_t h, int32_t *out, int32_t max_out);
+void window_transform(const uint8_t *bgr, int64_t n, const float *k, int32_t fma, uint8_t *out);
 void window_bgr2hsv(const uint8_t *bgr, uint8_t *hsv, int64_t n);
 """
 WINDOW_SOURCES = [HOST_NATIVE / "window.c"]

@@ -19,6 +19,7 @@ import pytest
 
 from host.interfaces import Pose2D
 from host.vision.marker import HsvBounds, single_colour_target
+from host.vision import native_window
 from host.vision.native_window import WIN_GENERAL, load_window
 from host.vision.tracker import MarkerTracker, TrackerConfig, TrackStatus, colour_mask
 from sim.camera import Distractor, MarkerRenderer
@@ -53,6 +54,28 @@ def test_hsv_equals_opencv_for_every_8bit_colour():
     nat.lib.window_bgr2hsv(nat.ffi.from_buffer(bgr), nat.ffi.from_buffer(out), bgr.size // 3)
     ref = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
     assert np.array_equal(out, ref), int((out != ref).any(-1).sum())
+
+
+def test_soft_weights_round_as_opencv_rounds_them():
+    """cv2.transform's 8-bit weights, to the last tie: OpenCV's AVX2 build fuses the multiply-adds
+    (its baseline build does not), and the window rounds as the probe found this OpenCV does. The
+    probe's ties must part the two roundings, or it would be guessing."""
+    nat = _native([HsvBounds((0, 0, 0), (179, 255, 255))])
+    mod = type("mod", (), {"ffi": nat.ffi, "lib": nat.lib})
+    fused = native_window.opencv_transform_fused(mod)
+    assert fused is not None and nat.ctx.transform_fma == int(fused)
+    for k, bgr in native_window.TRANSFORM_TIES:
+        kernel, pixel = np.array([k], np.float32), np.array([[bgr]], np.uint8)
+        assert native_window.transform(mod, pixel, kernel, True) != native_window.transform(mod, pixel, kernel, False)
+    rng = np.random.default_rng(11)
+    ties = 0
+    for _ in range(6):  # ~one tie per 10^6 pixels: 1.2 x 10^7 pixels find a dozen
+        kernel = np.concatenate([rng.uniform(-3, 3, 3), rng.uniform(-600, 600, 1)]).astype(np.float32).reshape(1, 4)
+        bgr = rng.integers(0, 256, (2_000_000, 1, 3), dtype=np.uint8)
+        got, want = native_window.transform(mod, bgr, kernel, fused), cv2.transform(bgr, kernel).ravel()
+        assert np.array_equal(got, want), int((got != want).sum())
+        ties += int((native_window.transform(mod, bgr, kernel, not fused) != want).sum())
+    assert ties > 0  # the comparison did meet pixels where the other rounding is wrong
 
 
 def _frames():
