@@ -134,3 +134,33 @@ def test_pose_history_gives_the_pose_at_a_past_capture_time(sw_config):
     got = f.truth["poses"]["robot"]
     assert abs(got.x_m - want.x_m) < 1e-3 and abs(got.y_m - want.y_m) < 1e-3
     assert abs(got.theta_rad - want.theta_rad) < 1e-3
+
+
+def test_frame_random_numbers_are_uniform_and_keyed_by_the_frame():
+    """The camera's per-frame randomness (which background, where the noise starts, drops and
+    duplicates): the same key gives the same numbers, neighbouring frames independent ones."""
+    from sim.camera import FrameRandom
+
+    assert [FrameRandom(3, 17).random() for _ in range(2)] == [FrameRandom(3, 17).random()] * 2
+    r = FrameRandom(3, 17)
+    assert r.random() != r.random()  # successive draws differ
+    first = np.array([FrameRandom(3, k, 0xD40).random() for k in range(40000)])
+    second = np.array([FrameRandom(4, k, 0xD40).random() for k in range(40000)])  # another seed
+    for u in (first, second):
+        assert 0.0 <= u.min() and u.max() < 1.0
+        counts = np.histogram(u, bins=20, range=(0.0, 1.0))[0]
+        chi2 = float(((counts - 2000.0) ** 2 / 2000.0).sum())
+        assert chi2 < 43.8  # 19 degrees of freedom, p = 0.001
+    assert abs(np.corrcoef(first[:-1], first[1:])[0, 1]) < 0.02  # frame k says nothing of frame k + 1
+    assert abs(np.corrcoef(first, second)[0, 1]) < 0.02
+    picks = np.bincount([FrameRandom(1, k).integers(0, 6) for k in range(12000)], minlength=6)
+    assert len(picks) == 6 and picks.min() > 1800  # every background of the pool, about equally
+
+
+def test_the_drop_rate_is_the_configured_probability(sw_config):
+    clock = VirtualClock()
+    cam = SoftwareCamera(sw_config.with_(drop_probability=0.2), clock, circle_truth, seed=9)
+    run_clock(clock, 60.0, 0.01)
+    p, n = 0.2, cam.frames_captured
+    assert n == 1800
+    assert abs(cam.frames_dropped - p * n) < 4 * math.sqrt(n * p * (1 - p))  # 4 sigma of a binomial
