@@ -145,7 +145,6 @@ class LinearInputModel:
 
 
 _EYE7 = np.eye(7)
-_H = np.eye(3, 7)  # the camera measures x, y, θ
 MeasurementFn = Callable[[], list]  # () -> new PoseMeasurement objects, oldest first
 
 
@@ -174,7 +173,7 @@ class VisionEstimator:
         c = config
         self._q_diag = np.array([1e-8, 1e-8, 1e-8, c.accel_noise_m_s2**2, c.yaw_accel_noise_rad_s2**2,
                                  c.bias_walk_m_s3**2, c.bias_walk_rad_s3**2])
-        self._r = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2])
+        self._r_diag = (c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2)
         self._a = model.a_matrix.tolist()
         self._q_mat = np.diag(self._q_diag)
         # the state-independent part of F = I + h ∂f/∂X, linear in h: F_const(h) = I + h A
@@ -250,7 +249,7 @@ class VisionEstimator:
             self.stats["ignored"] += 1
             self.accepted_in_a_row = 0
             return
-        z = np.array([m.pose.x_m, m.pose.y_m, m.pose.theta_rad])
+        z_x, z_y, z_theta = m.pose.x_m, m.pose.y_m, m.pose.theta_rad
         t_m = m.capture_time_s
         # a position-only measurement (one-disc fallback: theta NaN) updates x, y with its own σ
         rows = 3 if math.isfinite(m.pose.theta_rad) else 2
@@ -260,7 +259,7 @@ class VisionEstimator:
         if self._anchor is None or self._rejects >= c.reacquire_after_rejects:
             if self._anchor is not None:
                 self.stats["reacquired"] += 1
-            X = (float(z[0]), float(z[1]), float(z[2]), 0.0, 0.0, 0.0, 0.0)
+            X = (float(z_x), float(z_y), float(z_theta), 0.0, 0.0, 0.0, 0.0)
             P = np.diag([c.position_noise_m**2, c.position_noise_m**2, c.heading_noise_rad**2,
                          0.3**2, 2.0**2, 1.0**2, 10.0**2])
             self._anchor, self._rejects = (t_m, X, P), 0
@@ -273,30 +272,45 @@ class VisionEstimator:
             return
         X, P = self._propagate(t_a, X, P, t_m)
         assert P is not None
-        innovation = z[:rows] - np.array(X[:rows])
-        r = self._r
         if rows == 3:
-            innovation[2] = math.remainder(innovation[2], 2 * math.pi)
+            innovation = [z_x - X[0], z_y - X[1], math.remainder(z_theta - X[2], 2 * math.pi)]
+            r_diag = self._r_diag
         else:
             sigma = m.position_noise_m if m.position_noise_m is not None else c.position_noise_m
-            r = np.diag([sigma**2, sigma**2])
-        S = P[:rows, :rows] + r
-        S_inv = np.linalg.inv(S)  # once: the gate's distance and the gain both use it
-        d2 = float(innovation @ S_inv @ innovation)
-        if d2 > c.gate_sigma**2:
+            innovation, r_diag = [z_x - X[0], z_y - X[1]], (sigma**2, sigma**2)
+        fused = self._correct(X, P, innovation, r_diag, c.gate_sigma**2)
+        if fused is None:
             self._rejects += 1
             self.stats["rejected"] += 1
             self.accepted_in_a_row = 0
             self._anchor = (t_m, X, P)  # keep predicting, unfused
             return
-        K = P[:, :rows] @ S_inv
-        X = tuple((np.array(X) + K @ innovation).tolist())
-        P = (_EYE7 - K @ _H[:rows]) @ P
-        self._anchor = (t_m, X, P)
+        self._anchor = (t_m, *fused)
         self._rejects = 0
         self._last_accept_s = t_m
         self.accepted_in_a_row += 1
         self.stats["accepted"] += 1
+
+    @staticmethod
+    def _correct(X: tuple, P: np.ndarray, innovation: list[float], r_diag: tuple[float, ...], gate_d2: float
+                 ) -> tuple[tuple, np.ndarray] | None:
+        """The Kalman update of the first ``len(innovation)`` states, or None when the innovation's
+        squared Mahalanobis distance is beyond ``gate_d2`` (an outlier).
+
+        H picks the first rows of the state (x, y(, θ)). The innovation, S and S⁻¹ are 2- and
+        3-vectors and matrices, on plain floats (np.linalg.inv's own overhead is ten times its
+        arithmetic here); the gain and P's update are 7-row products, in numpy."""
+        rows = len(innovation)
+        S = P[:rows, :rows].tolist()
+        for i in range(rows):
+            S[i][i] += r_diag[i]
+        S_inv = _inverse(S)  # once: the gate's distance and the gain both use it
+        d2 = sum(innovation[i] * sum(S_inv[i][j] * innovation[j] for j in range(rows)) for i in range(rows))
+        if d2 > gate_d2:
+            return None
+        K = P[:, :rows] @ np.array(S_inv)
+        X = tuple([x + dx for x, dx in zip(X, (K @ np.array(innovation)).tolist())])
+        return X, P - K @ P[:rows]  # (I - K H) P
 
     # -------------------------------------------------------------- output
     def estimate(self, t_s: float) -> StateEstimate:
@@ -335,6 +349,21 @@ class VisionEstimator:
             return X[2] - X[4] * (t_a - t_s)
         X, _ = self._propagate(t_a, X, None, t_s)
         return X[2]
+
+
+def _inverse(m: list[list[float]]) -> list[list[float]]:
+    """The inverse of a 2×2 or 3×3 matrix (the innovation covariance: symmetric positive definite,
+    so never singular), by its adjugate over the determinant."""
+    if len(m) == 2:
+        (a, b), (c, d) = m
+        det = a * d - b * c
+        return [[d / det, -b / det], [-c / det, a / det]]
+    (a, b, c), (d, e, f), (g, h, i) = m
+    co = [[e * i - f * h, c * h - b * i, b * f - c * e],
+          [f * g - d * i, a * i - c * g, c * d - a * f],
+          [d * h - e * g, b * g - a * h, a * e - b * d]]
+    det = a * co[0][0] + b * co[1][0] + c * co[2][0]
+    return [[x / det for x in row] for row in co]
 
 
 def _last_index_at_or_before(inputs: list[tuple[float, np.ndarray]], t: float) -> int:

@@ -14,7 +14,7 @@ FRAME_S, LATENCY_S, SIGMA_M, SIGMA_RAD = 1 / 30, 0.060, 0.0015, 0.01
 
 
 def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_rad=SIGMA_RAD),
-         frames=450, outlier_every=0, blackout=None, seed=0, estimator_cls=VisionEstimator):
+         frames=450, outlier_every=0, blackout=None, seed=0, estimator_cls=VisionEstimator, one_disc_every=0):
     """Drive the bench plant open loop with varying duties; a camera sees it 60 ms late."""
     prof, gains = load_profile("bench"), load_gains("bench")
     g = prof.geometry
@@ -41,9 +41,12 @@ def _run(estimator_cfg=EstimatorConfig(position_noise_m=SIGMA_M, heading_noise_r
                       p.theta_rad + rng.normal(0, SIGMA_RAD))
         if outlier_every and k % outlier_every == 0:
             seen = Pose2D(seen.x_m + 0.3, seen.y_m - 0.2, seen.theta_rad)  # a similar-coloured object
+        noise_m = None
+        if one_disc_every and k % one_disc_every == 3:  # one disc hidden: position only, its own σ
+            seen, noise_m = Pose2D(seen.x_m, seen.y_m, float("nan")), 2 * SIGMA_M
         if blackout and blackout[0] <= k < blackout[1]:
             seen = None
-        queue.append((t + LATENCY_S, PoseMeasurement(t, seen, 1.0 if seen else 0.0)))
+        queue.append((t + LATENCY_S, PoseMeasurement(t, seen, 1.0 if seen else 0.0, position_noise_m=noise_m)))
         e = est.estimate(t)
         plant.advance(t + estimator_cfg.command_delay_s, duty)  # the previous command still acts
         truth, truth_nu = plant.pose(), plant.nu.copy()
@@ -115,6 +118,44 @@ class _NumpyPrediction(VisionEstimator):
             if t_stop == seg_end:
                 i += 1
         return tuple(X.tolist()), P
+
+
+class _NumpyUpdate(VisionEstimator):
+    """The update as it was in numpy: S inverted by np.linalg.inv, P by (I - K H) P."""
+
+    @staticmethod
+    def _correct(X, P, innovation, r_diag, gate_d2):
+        rows = len(innovation)
+        nu = np.array(innovation)
+        S_inv = np.linalg.inv(P[:rows, :rows] + np.diag(r_diag))
+        if float(nu @ S_inv @ nu) > gate_d2:
+            return None
+        K = P[:, :rows] @ S_inv
+        return tuple((np.array(X) + K @ nu).tolist()), (np.eye(7) - K @ np.eye(rows, 7)) @ P
+
+
+def test_the_update_on_floats_equals_the_numpy_one():
+    """The measurement update with S⁻¹ on plain floats against np.linalg.inv, with the one-disc
+    fallback's position-only measurements (2 rows, their own σ), outliers and a blackout."""
+
+    class Floats(VisionEstimator):
+        seen: list
+
+    class Numpy(_NumpyUpdate):
+        seen: list
+
+    Floats.seen, Numpy.seen = [], []
+    stats = []
+    for cls in (Floats, Numpy):
+        est, _ = _run(outlier_every=40, blackout=(200, 230), frames=300, estimator_cls=cls, one_disc_every=7)
+        stats.append(dict(est.stats))
+    a, b = np.array(Floats.seen), np.array(Numpy.seen)
+    assert stats[0] == stats[1] and stats[0]["rejected"] >= 5
+    assert a.shape == b.shape == (300, 12) and np.isfinite(a[50:]).all()
+    np.testing.assert_allclose(a[:, :9], b[:, :9], rtol=0, atol=1e-12)  # pose, speeds, pose rates
+    # q̈ is a backward difference of q̇ between frames: it magnifies the last bits by 1 / dt ≈ 30
+    # per difference (1e-12 after the blackout's restart)
+    np.testing.assert_allclose(a[:, 9:], b[:, 9:], rtol=0, atol=1e-10)
 
 
 def test_scalar_prediction_equals_the_numpy_one():
