@@ -6,8 +6,8 @@
   sim/plant.py), the software camera's painting of a robot (paint.c, as sim/camera.py's numpy
   code, bit for bit) and the firmware model: the board's own state machine and frame decoder
   (firmware/lib/fwcore, firmware/lib/protocol) behind a simulated wire (fwsim.c).
-* ``host.native._host_native``: the run log's CSV row formatter (host/native/rowfmt.c), which
-  its writer thread calls with the GIL released, and the tracker's window measurement
+* ``host.native._host_native``: the run log's CSV row formatter (host/native/rowfmt.c) and the
+  tracker's window measurement
   (host/native/window.c: HSV, colour box, blob box, soft centroid in one call per window).
 """
 
