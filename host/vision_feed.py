@@ -2,7 +2,8 @@
 
 Joins a :class:`host.interfaces.Camera` to a localiser (``measure(frame)`` → poses) and
 counts what a user needs to know: frames seen, dropped (gaps in the source's frame
-index), lost (marker not found), and the host's processing time per frame.
+index: lost in the camera or its driver, or superseded before the loop read them), lost
+(marker not found), and the host's processing time per frame.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from host.interfaces import Camera, EndOfStream, Frame, PoseMeasurement
+from host.loopstats import LogHistogram
 from host.observers import notify
 
 MeasureFn = Callable[[Frame], list[PoseMeasurement]]
@@ -25,7 +27,8 @@ class FeedStats:
     frames: int = 0
     dropped: int = 0  # source frames we never saw (index gaps)
     not_found: int = 0  # frames where the robot's marker was not found
-    processing_ms: list[float] = field(default_factory=list)  # tracking + localisation per frame
+    # tracking + localisation per frame, in fixed memory (an hour at 30 fps is 10^5 frames)
+    processing_ms: LogHistogram = field(default_factory=LogHistogram)
     last_capture_time_s: float | None = None
     last_arrival_wall_s: float | None = None  # perf_counter when the newest frame was taken
 
@@ -51,7 +54,7 @@ class VisionFeed:
         st.frames += 1
         t0 = time.perf_counter()
         found = [m for m in self.measure(frame) if m.robot == self.robot]
-        st.processing_ms.append((time.perf_counter() - t0) * 1e3)
+        st.processing_ms.add((time.perf_counter() - t0) * 1e3)
         st.last_capture_time_s = frame.capture_time_s
         if not found or found[0].pose is None:
             st.not_found += 1

@@ -204,3 +204,4 @@ def test_the_filter_keeps_fixed_memory_over_a_long_run():
     short, _ = _run(frames=150)
     long, _ = _run(frames=1200)
     assert sizes(long) == sizes(short)
+

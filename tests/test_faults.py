@@ -43,7 +43,11 @@ def _check_held_then_recovered(summary, cols, events, t0, t1):
 def test_camera_dropout_stops_then_recovers(host_cli, tmp_path):
     summary, cols, events = _run(host_cli, tmp_path, "camera_dropout@8-9")
     _check_held_then_recovered(summary, cols, events, 8.0, 9.0)
-    assert summary["frames_dropped"] >= 25
+    # the second of dropout withholds 30 frames, the camera loses ~1 % more: each counted once
+    assert 30 <= summary["frames_lost_in_camera"] <= 45
+    assert summary["frames_lost_in_camera"] <= summary["frames_dropped"] <= summary["frames_lost_in_camera"] + 5
+    # every frame the camera made in the 20 s (but the last 60 ms, still in flight) was seen or dropped
+    assert abs(summary["frames"] + summary["frames_dropped"] - 20.0 * 30) <= 3
 
 
 @pytest.mark.slow

@@ -206,7 +206,9 @@ def _add_software_camera(ends: LoopEnds, scenario: Scenario, profile: RobotProfi
     localiser = Localiser(cam_cfg.camera, cam_cfg.markers)
     est_cfg = estimator_config(scenario)
     feed, estimator = vision_estimator(camera, localiser, robot, host_actuator, profile, gains, est_cfg)
-    lost_in_camera = lambda: {"frames_dropped": getattr(camera, "frames_dropped", 0)  # noqa: E731
+    # the frames the camera itself lost (its drop probability, a fault's dropout): part of the
+    # index gaps frames_dropped counts, told apart from frames the loop was too slow to read
+    lost_in_camera = lambda: {"frames_lost_in_camera": getattr(getattr(camera, "camera", camera), "frames_dropped", 0)  # noqa: E731
                               + getattr(camera, "frames_withheld", 0)}
     _use_vision(ends, feed, estimator, localiser, est_cfg, lost_in_camera)
     ends.described["camera"] = {"fps": cam_cfg.fps, "latency_s": cam_cfg.latency_s,
@@ -236,7 +238,7 @@ def vision_estimator(camera, localiser, robot: str, actuator: Actuator, profile:
 def _use_vision(ends: LoopEnds, feed, estimator: VisionEstimator, localiser, est_cfg: EstimatorConfig,
                 more_stats: Callable[[], dict[str, Any]] = lambda: {}) -> None:
     """Poses from a camera: the loop's estimator, its timing probes and the frame statistics.
-    ``more_stats()`` adds to (``frames_dropped``) or extends the summary."""
+    ``more_stats()`` extends the summary."""
     ends.estimator, ends.feed, ends.localiser = estimator, feed, localiser
     ends.capture_time_fn = lambda: feed.stats.last_capture_time_s
     ends.accepted_in_a_row = lambda: estimator.accepted_in_a_row
@@ -246,11 +248,10 @@ def _use_vision(ends: LoopEnds, feed, estimator: VisionEstimator, localiser, est
 
     def extras() -> dict[str, Any]:
         st = feed.stats
-        proc = np.asarray(st.processing_ms) if st.processing_ms else np.zeros(1)
-        more = more_stats()
-        return {"frames": st.frames, "frames_dropped": st.dropped + more.pop("frames_dropped", 0),
-                "frames_not_found": st.not_found, "vision_ms_p50": float(np.percentile(proc, 50)),
-                "vision_ms_p99": float(np.percentile(proc, 99)), "estimator": dict(estimator.stats), **more}
+        # frames_dropped: every frame the loop never saw (the source's index gaps)
+        return {"frames": st.frames, "frames_dropped": st.dropped,
+                "frames_not_found": st.not_found, "vision_ms_p50": st.processing_ms.percentile(50),
+                "vision_ms_p99": st.processing_ms.percentile(99), "estimator": dict(estimator.stats), **more_stats()}
 
     ends.summary_extras = extras
 
