@@ -266,7 +266,7 @@ class ControlLoop:
     def _step(self, t: float, t0: float) -> bool:
         """One control instant; False ends the run. Scalar work on plain floats where it can
         (``host bench control`` measures the step); the row is handed to the run log, which
-        formats and writes it on its own thread."""
+        buffers it and formats and writes a batch at least every 0.25 s."""
         wall_start = time.perf_counter()
         cfg = self.config
         est = self.estimator.estimate(t + t0)  # the estimator works in clock time, like the frames

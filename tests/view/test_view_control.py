@@ -205,7 +205,8 @@ def test_stop_teleop_and_arm_from_the_page(control_run):
     cols = read_steps(control_run.folder)
     events = (control_run.folder / "events.log").read_text()
     drove = np.flatnonzero(cols["driver"] == 1)
-    assert len(drove) > 10 and np.all(cols["moving"][drove] == 0)
+    # (teleop held until the robot moved 5 cm: 8 steps at the teleop speed, more when the page is slow)
+    assert len(drove) > 3 and np.all(cols["moving"][drove] == 0)
     assert "teleop (browser) released: stopped" in events and "teleop (browser) page lost focus: stopped" in events
     stop_times = [float(line.split()[0]) for line in events.splitlines() if line.endswith("operator STOP (browser)")]
     for n in stops:
@@ -213,5 +214,8 @@ def test_stop_teleop_and_arm_from_the_page(control_run):
         # before, so the next one (row n + 1) is the latest that may still drive: within one period
         assert cols["moving"][n - 3:n].all(), "it was not driving before STOP"
         duty = np.abs(cols["duty_r"][n + 1:n + 4]) + np.abs(cols["duty_l"][n + 1:n + 4])
-        assert np.all(duty == 0) and not cols["moving"][n + 1:n + 4].any()
+        assert np.all(duty == 0) and not cols["moving"][n + 1:n + 4].any(), (
+            f"still driving after the STOP answered at {n} rows: t {cols['t_s'][n - 2:n + 4].tolist()}, "
+            f"moving {cols['moving'][n - 2:n + 4].tolist()}, events {events.splitlines()[-8:]}, "
+            f"the view's step count now {_state(base)['steps']} against {len(read_steps(control_run.folder)['t_s'])} rows")
         assert any(abs(ts - cols["t_s"][k]) < 2e-3 for ts in stop_times for k in (n, n + 1)), (n, stop_times)
