@@ -50,7 +50,7 @@ class Clock(Protocol):
 class Frame:
     """One camera image with the time it was captured (not the time it arrived)."""
 
-    image: np.ndarray  # H×W×3 uint8, BGR (OpenCV order)
+    image: np.ndarray  # H×W×3 uint8, BGR (OpenCV order); may be read-only (the software camera reuses its buffers): copy to draw
     capture_time_s: float  # loop clock, middle of the exposure
     index: int  # frame counter of the source (gaps = dropped frames)
     arrival_time_s: float | None = None  # loop clock when the host received it
