@@ -12,7 +12,9 @@ rules (docs/bench.md):
   loop keeps its period) and the run ends with ``link_lost`` after ``link_lost_grace_s``;
 * firmware not ARMED (failsafe after a link loss, a reset) → zero duty, report, wait for
   the link to be re-armed (``rearm``: the CLI's prompt or ``--yes``);
-* estimated speed above ``max_speed_m_s`` → zero duty;
+* estimated speed above ``max_speed_m_s`` → zero duty; still above it ``runaway_after_s`` later
+  (the motors do not obey zero duty, or the pose is not the robot's) → stop, the run ends
+  with ``runaway``;
 * the robot at the arena margin → stop and end the run;
 * an operator's STOP → zero duty until ARM; teleop drives only where the controller could
   (the holds above and the arena margin apply) and through the same actuation
@@ -95,6 +97,9 @@ class LoopConfig:
     settle_s: float
     arena: Arena | None = None
     max_speed_m_s: float = 1e9  # |v̂| above this → zero duty
+    # |v̂| above max_speed_m_s this long → the run ends ("runaway"): held at zero duty, a robot
+    # slows below it within ~0.2 s (the drive's ~75 ms time constant)
+    runaway_after_s: float = 0.5
     resume_after_frames: int = 5  # good measurements in a row before moving again
     latency_budget_ms: float | None = None  # warn when capture→command p99 exceeds it
     telemetry_timeout_s: float = 0.2  # no telemetry this long → the link is lost (hold, report)
@@ -146,6 +151,7 @@ class ControlLoop:
         self.events: dict[str, int] = {"tracking_lost": 0, "link_lost": 0, "link_not_armed": 0,
                                        "speed_limit": 0, "rearmed": 0}
         self._holding = False  # motion held (tracking lost / link not armed / speed)
+        self._over_speed_since: float | None = None  # the speed over the limit since (runaway)
         self._hold_reason = ""
         # a link that knows when its port failed says so (ProtocolLink); others are judged by
         # the age of their telemetry alone
@@ -246,7 +252,8 @@ class ControlLoop:
         self._seen_valid = True
         if abs(est.nu[0]) > cfg.max_speed_m_s:
             self.events["speed_limit"] += 1
-            self._hold(t, f"speed {est.nu[0]:.2f} m/s over the {cfg.max_speed_m_s:.2f} m/s limit")
+            # (the reason stays the same while it lasts: one event, not one per step)
+            self._hold(t, f"speed over the {cfg.max_speed_m_s:.2f} m/s limit", f"{est.nu[0]:.2f} m/s")
             return False
         op = self._op
         if op is not None and op.mode is not OperatorMode.AUTO:
@@ -277,6 +284,8 @@ class ControlLoop:
         if est.valid and cfg.arena is not None and self._outside_arena(q):
             self.stop_reason = "arena edge"
             self.run_log.event(t, f"robot at ({q[0]:.3f}, {q[1]:.3f}) m reached the arena margin: stopped")
+            return False
+        if self._runaway(t, est):
             return False
         link_lost = self._link_lost(telemetry)
         if link_lost is None:
@@ -360,6 +369,25 @@ class ControlLoop:
         self.run_log.step(row)
         if self.step_observers:
             notify(self.step_observers, row)
+        return True
+
+    def _runaway(self, t: float, est: StateEstimate) -> bool:
+        """True (the run ends) when the speed has stayed over the limit for ``runaway_after_s``:
+        the speed hold (``_may_move``) has been sending zero duty all that time."""
+        cfg = self.config
+        if not (est.valid and abs(est.nu[0]) > cfg.max_speed_m_s):
+            self._over_speed_since = None
+            return False
+        if self._over_speed_since is None:
+            self._over_speed_since = t
+        over_s = t - self._over_speed_since
+        if over_s < cfg.runaway_after_s:
+            return False
+        self.stop_reason = "runaway"
+        msg = (f"speed {est.nu[0]:.2f} m/s over the {cfg.max_speed_m_s:.2f} m/s limit for {over_s:.2f} s with "
+               "zero duty sent: runaway (the motors do not obey, or the pose is not the robot's): stopped")
+        self.run_log.event(t, msg)
+        log.warning("t=%.2f s: %s", t, msg)
         return True
 
     def _outside_arena(self, q: Sequence[float]) -> bool:

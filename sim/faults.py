@@ -5,10 +5,13 @@
 * ``camera_dropout``: no frames arrive (USB hiccup, unplugged camera);
 * ``occlusion``: a hand-sized patch covers the marker in the image (someone reaches in);
 * ``link_cut``: no bytes cross the link either way (cable pulled, WiFi lost);
-* ``board_reset@T``: the firmware reboots (brown-out, DTR): it comes back disarmed.
+* ``board_reset@T``: the firmware reboots (brown-out, DTR): it comes back disarmed;
+* ``motor_stuck``: the motors run at full forward duty whatever the firmware outputs (a shorted
+  H-bridge, a stuck PWM pin): a runaway the host can only see and report.
 
-The link faults act on the simulated firmware's transport; the camera faults wrap the
-software camera, so the real tracker sees the real effect in the pixels.
+The link faults act on the simulated firmware's transport, the motor fault on what reaches the
+plant; the camera faults wrap the software camera, so the real tracker sees the real effect in
+the pixels.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import cv2
 from host.config import ConfigError
 from host.interfaces import Camera, Frame
 
-KINDS = ("camera_dropout", "occlusion", "link_cut", "board_reset")
+KINDS = ("camera_dropout", "occlusion", "link_cut", "board_reset", "motor_stuck")
 _SPEC = re.compile(r"^(?P<kind>[a-z_]+)@(?P<t0>[0-9.]+)(-(?P<t1>[0-9.]+))?$")
 
 
@@ -80,7 +83,19 @@ class FaultyCamera:
         self.camera.close()
 
 
-__all__ = ["FaultSchedule", "FaultyCamera", "KINDS"]
+class StuckMotors:
+    """Wraps the plant's motor output (sim.world.MotorOutput): full forward duty on both wheels
+    during ``motor_stuck``, whatever the firmware commands."""
+
+    def __init__(self, inner, schedule: FaultSchedule, clock, duty: tuple[float, float] = (1.0, 1.0)) -> None:
+        self.inner, self.schedule, self.clock, self.duty = inner, schedule, clock, duty
+
+    def motor_duty(self) -> tuple[float, float]:
+        commanded = self.inner.motor_duty()  # (the firmware's own state goes on as it would)
+        return self.duty if self.schedule.active("motor_stuck", self.clock.now_s()) else commanded
+
+
+__all__ = ["FaultSchedule", "FaultyCamera", "KINDS", "StuckMotors"]
 
 
 class CuttableTransport:

@@ -61,3 +61,30 @@ def test_timing_warnings_name_what_to_do():
     assert any("15.0 frames/s" in m for m in w)
     assert timing_warnings({"frames": 600, "frames_dropped": 3, "steps": 600, "deadlines_missed": 0,
                             "duration_s": 20.0}, 1 / 30) == []
+
+
+def test_a_runaway_ends_the_run_as_a_safety_stop(host_cli, tmp_path):
+    """Motors that ignore zero duty (a shorted driver: --fault motor_stuck) run the robot over the
+    speed limit however long the host holds: the run ends as a runaway, a safety stop. The same
+    limit without the fault only holds (test_speed_limit_holds_the_motors)."""
+    # an arena it cannot leave in the time: the runaway, not the arena's edge, must stop it
+    scen = _scenario(tmp_path, BENCH.replace("width_m: 2.0", "width_m: 20.0").replace("height_m: 1.5", "height_m: 20.0"))
+    run = tmp_path / "run"
+    r = host_cli("run", "--sim", "--scenario", scen, "--duration", "12", "--fault", "motor_stuck@4-12", "--json",
+                 "--log", str(run))
+    assert r.returncode == 3, r.stderr  # a safety stop
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["stop_reason"] == "runaway"
+    events = (run / "events.log").read_text()
+    assert "motion held: speed" in events and "runaway" in events
+    held_at = float(next(line.split()[0] for line in events.splitlines() if "motion held: speed" in line))
+    assert held_at > 4.0  # the fault made it fast
+    cols = read_steps(run)
+    t, after = cols["t_s"], cols["t_s"] >= held_at
+    # zero duty from the hold on, all the way to the end, which came the runaway time (0.5 s) later
+    assert np.all(cols["duty_r"][after] == 0) and np.all(cols["duty_l"][after] == 0)
+    assert np.all(cols["moving"][after] == 0)
+    assert held_at + 0.5 - 1e-9 <= t[-1] < held_at + 0.6
+    speed = np.hypot(np.diff(cols["x_true_m"]), np.diff(cols["y_true_m"])) / np.diff(t)
+    assert np.all(speed[after[1:]] > 0.5)  # the plant never slowed: the motors did not obey
+    assert events.count("motion held: speed") == 1  # one event for the whole hold

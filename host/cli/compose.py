@@ -85,6 +85,10 @@ def compose_sim(scenario: Scenario, profile: RobotProfile, gains: GainSet, perio
     clock = VirtualClock(max_step_s=world_cfg.plant_step_s, wall_speed=wall_speed)
     firmware = firmware or scenario.sim.get("firmware", "ideal")
     link, motor_output, described_link, closers, rearm = _attach_firmware(firmware, clock, faults)
+    if faults.windows.get("motor_stuck"):
+        from sim.faults import StuckMotors
+
+        motor_output = StuckMotors(motor_output, faults, clock)
     world = SimWorld(profile, world_cfg, clock, motor_output)
     described: dict[str, Any] = {"world": world_cfg, "link": described_link,
                                  "faults": {k: [list(w) for w in v] for k, v in faults.windows.items()}}

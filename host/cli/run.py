@@ -59,7 +59,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "(default: .)")
     p.add_argument("--firmware", help="sim only: ideal | model | avr (default: the scenario's)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND@T0-T1",
-                   help="sim only: inject camera_dropout, occlusion, link_cut (windows) or board_reset@T")
+                   help="sim only: inject camera_dropout, occlusion, link_cut, motor_stuck (windows) or board_reset@T")
     p.add_argument("--record", action="store_true",
                    help="save the camera frames (lossless video + timestamps) in the run folder, for 'host replay'")
     p.add_argument("--view", metavar="[HOST:]PORT",
