@@ -315,18 +315,28 @@ def _read_frame_table(path: Path) -> tuple[dict[str, np.ndarray], list[str]]:
     if not path.is_file():
         raise RecordingError(f"'{path}' is missing: the recording has no frame timestamps")
     problems: list[str] = []
-    lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    text = path.read_text(encoding="utf-8", errors="replace")
+    lines = text.splitlines()
     if not lines or tuple(lines[0].split(",")) != FRAME_COLUMNS:
         raise RecordingError(f"'{path}' does not start with the frame table header (recording format v{VERSION})")
-    rows = []
-    for n, line in enumerate(lines[1:], start=2):
-        parts = line.split(",")
-        try:
-            if len(parts) != len(FRAME_COLUMNS):
-                raise ValueError
-            rows.append([float(v) for v in parts])
-        except ValueError:
-            problems.append(f"frames.csv line {n} is damaged: the table is read up to line {n - 1}")
-            break
-    table = np.array(rows, dtype=float).reshape(-1, len(FRAME_COLUMNS))
+    body = lines[1:]
+    if body and not text.endswith("\n"):  # the writer was stopped inside the last row
+        problems.append(f"frames.csv line {len(lines)} is damaged (cut short): the table is read up to line {len(lines) - 1}")
+        body = body[:-1]
+    try:  # numpy's parser at once (an hour at 30 fps is 10^5 rows) ...
+        table = np.loadtxt(body, delimiter=",", ndmin=2, dtype=float) if body else np.zeros((0, len(FRAME_COLUMNS)))
+        if table.shape[1] != len(FRAME_COLUMNS):
+            raise ValueError
+    except ValueError:  # ... and row by row only to find where a damaged table stops being readable
+        rows = []
+        for n, line in enumerate(body, start=2):
+            parts = line.split(",")
+            try:
+                if len(parts) != len(FRAME_COLUMNS):
+                    raise ValueError
+                rows.append([float(v) for v in parts])
+            except ValueError:
+                problems.append(f"frames.csv line {n} is damaged: the table is read up to line {n - 1}")
+                break
+        table = np.array(rows, dtype=float).reshape(-1, len(FRAME_COLUMNS))
     return {name: table[:, i] for i, name in enumerate(FRAME_COLUMNS)}, problems

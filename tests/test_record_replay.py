@@ -246,3 +246,23 @@ def test_checksums_find_the_frames_again_in_a_still_scene(monkeypatch) -> None:
     rec = R.Recording(Path("/nonexistent"), {"video": "v.mkv", "height_px": 4, "width_px": 4}, cols)
     assert [row for row, _ in rec.frames()] == [0, 1, 2, 3, 4, 6, 7, 8, 9]
     assert rec.problems == ["1 damaged frames (unreadable, or pixels that differ from what was recorded) were skipped"]
+
+
+def test_the_frame_table_is_read_up_to_its_first_damaged_line(tmp_path: Path) -> None:
+    """numpy reads a whole table at once; a damaged line (a byte gone bad, a row cut short by a
+    crash) ends the table there, with the line named."""
+    from host.recording import FRAME_COLUMNS, _read_frame_table
+
+    rows = [",".join(str(float(k * len(FRAME_COLUMNS) + i)) for i in range(len(FRAME_COLUMNS))) for k in range(6)]
+    path = tmp_path / "frames.csv"
+    header = ",".join(FRAME_COLUMNS)
+    path.write_text("\n".join([header, *rows]) + "\n")
+    table, problems = _read_frame_table(path)
+    assert problems == [] and len(table[FRAME_COLUMNS[0]]) == 6 and table[FRAME_COLUMNS[-1]][5] == 6 * len(FRAME_COLUMNS) - 1
+    bad = rows[:3] + [rows[3].replace("1", "x", 1)] + rows[4:]
+    path.write_text("\n".join([header, *bad]) + "\n")
+    table, problems = _read_frame_table(path)
+    assert len(table[FRAME_COLUMNS[0]]) == 3 and problems == ["frames.csv line 5 is damaged: the table is read up to line 4"]
+    path.write_text("\n".join([header, *rows])[:-2])  # cut inside the last row: no newline after it
+    table, problems = _read_frame_table(path)
+    assert len(table[FRAME_COLUMNS[0]]) == 5 and "line 7 is damaged (cut short)" in problems[0]
