@@ -152,25 +152,38 @@ static inline uint8_t saturate_u8(float v)
     return (uint8_t)(iv < 0 ? 0 : (iv > 255 ? 255 : iv));
 }
 
-/* cv2.transform's 8-bit result for one pixel, in its two roundings (see the top of the file) */
-#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
-__attribute__((target("fma"))) /* fmaf as one instruction: only called where OpenCV used it */
-#endif
-static uint8_t fraction_fused(const float *k, const uint8_t *px)
-{
+/* cv2.transform's 8-bit result for one pixel, in its two roundings (see the top of the file).
+ * The fused one is exactly rounded however it is computed: as the CPU's instruction where the
+ * CPU has it (x86 without FMA would fault on it), else through libm's fmaf, a call each. */
+#define FRACTION_FUSED_BODY \
     return saturate_u8(fmaf(k[2], (float)px[2], fmaf(k[0], (float)px[0], k[1] * (float)px[1])) + k[3]);
-}
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+__attribute__((target("fma"))) static uint8_t fraction_fused_fma(const float *k, const uint8_t *px) { FRACTION_FUSED_BODY }
+static int cpu_has_fma(void) { return __builtin_cpu_supports("fma"); }
+#else
+static uint8_t fraction_fused_fma(const float *k, const uint8_t *px) { FRACTION_FUSED_BODY }
+static int cpu_has_fma(void) { return 1; } /* fmaf is an instruction on the other targets we build for */
+#endif
+static uint8_t fraction_fused_libm(const float *k, const uint8_t *px) { FRACTION_FUSED_BODY }
 
 static inline uint8_t fraction_plain(const float *k, const uint8_t *px)
 {
     return saturate_u8(k[0] * (float)px[0] + k[1] * (float)px[1] + k[2] * (float)px[2] + k[3]);
 }
 
+typedef uint8_t (*fraction_fn)(const float *k, const uint8_t *px);
+
+static fraction_fn fraction_for(int32_t fused)
+{
+    return !fused ? fraction_plain : (cpu_has_fma() ? fraction_fused_fma : fraction_fused_libm);
+}
+
 void window_transform(const uint8_t *bgr, int64_t n, const float *k, int32_t fma, uint8_t *out)
 {
+    fraction_fn fraction = fraction_for(fma);
     int64_t i;
     for (i = 0; i < n; i++)
-        out[i] = fma ? fraction_fused(k, bgr + 3 * i) : fraction_plain(k, bgr + 3 * i);
+        out[i] = fraction(k, bgr + 3 * i);
 }
 
 /* The blob's box + a 4 px ring (clipped to the patch box): colours, projection, moments. */
@@ -183,6 +196,7 @@ static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t 
     double dx2[MAX_CROP], dy2[MAX_CROP];
     int64_t m00 = 0, m10 = 0, m01 = 0;
     float k[4];
+    fraction_fn fraction;
     if (cw > MAX_CROP || ch > MAX_CROP) {
         p->status = WIN_ERROR;
         return;
@@ -222,6 +236,7 @@ static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t 
         p->patch_bgr[0] = pm[0], p->patch_bgr[1] = pm[1], p->patch_bgr[2] = pm[2];
     }
     k[0] = p->k[0], k[1] = p->k[1], k[2] = p->k[2], k[3] = p->k[3];
+    fraction = fraction_for(fma);
     for (y = 0; y < ch; y++) {
         const uint8_t *px = img + (int64_t)(p->y0 + cy0 + y) * stride + 3 * (int64_t)(p->x0 + cx0);
         int64_t row_sum = 0, row_x = 0;
@@ -229,7 +244,7 @@ static void soft_observation(const uint8_t *img, int64_t stride, window_patch_t 
             int f;
             if (dy2[y] + dx2[x] > 1.0)
                 continue;
-            f = fma ? fraction_fused(k, px) : fraction_plain(k, px);
+            f = fraction(k, px);
             row_sum += f;
             row_x += (int64_t)x * f;
         }
